@@ -1,0 +1,3 @@
+"""gaitpref: Language-Guided Preference Learning for quadruped behaviours."""
+
+__version__ = "0.1.0"
