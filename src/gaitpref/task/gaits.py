@@ -1,0 +1,83 @@
+"""SayTap-style desired foot-contact patterns for trot, pace and bound.
+
+Legs are ordered FR, FL, RR, RL everywhere in the project. A leg is in stance (1) while its
+own phase, (phase + offset) mod 1, is below the gait's stance ratio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitpref.task.omega import GAITS
+
+LEGS: tuple[str, ...] = ("FR", "FL", "RR", "RL")
+
+
+@dataclass(frozen=True)
+class GaitPattern:
+    name: str
+    cycle_s: float  # seconds per gait cycle
+    stance_ratio: float  # fraction of the cycle a foot is on the ground
+    offsets: tuple[float, float, float, float]  # per-leg phase offsets, in cycles
+
+    def contacts(self, phase: np.ndarray) -> np.ndarray:
+        """Desired contacts (..., 4) in {0, 1} for gait phase(s) in cycles."""
+        phase = np.asarray(phase, dtype=np.float64)[..., None]
+        leg_phase = np.mod(phase + np.asarray(self.offsets), 1.0)
+        return (leg_phase < self.stance_ratio).astype(np.float64)
+
+    def phase_at(self, time_s: np.ndarray) -> np.ndarray:
+        return np.mod(np.asarray(time_s, dtype=np.float64) / self.cycle_s, 1.0)
+
+
+PATTERNS: dict[str, GaitPattern] = {
+    # diagonal pairs (FR+RL, FL+RR) half a cycle apart
+    "trot": GaitPattern("trot", 0.36, 0.6, (0.0, 0.5, 0.5, 0.0)),
+    # lateral pairs (FR+RR, FL+RL) half a cycle apart, a shorter cycle
+    "pace": GaitPattern("pace", 0.30, 0.6, (0.0, 0.5, 0.0, 0.5)),
+    # front pair, then rear pair half a cycle later
+    "bound": GaitPattern("bound", 0.30, 0.55, (0.0, 0.0, 0.5, 0.5)),
+}
+assert tuple(PATTERNS) == GAITS
+
+PHASE_SHIFTS = np.linspace(0.0, 1.0, 36, endpoint=False)
+
+
+def agreement_per_step(contacts: np.ndarray, time_s: np.ndarray, gait: str,
+                       shift: float = 0.0) -> np.ndarray:
+    """1 - mean |measured - desired| over the feet, per step: (T,)."""
+    pattern = PATTERNS[gait]
+    desired = pattern.contacts(pattern.phase_at(time_s) + shift)
+    return 1.0 - np.mean(np.abs(np.asarray(contacts, dtype=np.float64) - desired), axis=-1)
+
+
+def best_shift(contacts: np.ndarray, time_s: np.ndarray, gait: str) -> float:
+    """The whole-pattern phase shift that best explains the measured contacts."""
+    pattern = PATTERNS[gait]
+    phases = pattern.phase_at(time_s)[None, :] + PHASE_SHIFTS[:, None]  # (S, T)
+    desired = pattern.contacts(phases)  # (S, T, 4)
+    score = np.mean(np.abs(desired - np.asarray(contacts, dtype=np.float64)[None]), axis=(1, 2))
+    return float(PHASE_SHIFTS[int(np.argmin(score))])
+
+
+def gait_agreement_features(contacts: np.ndarray, time_s: np.ndarray,
+                            shifts: dict[str, float] | None = None) -> np.ndarray:
+    """Per-step agreement with every gait, (T, 3), each at its best whole-trajectory shift
+    unless shifts are given (the RL environment uses its own clock: shift 0)."""
+    columns = []
+    for gait in GAITS:
+        shift = best_shift(contacts, time_s, gait) if shifts is None else shifts[gait]
+        columns.append(agreement_per_step(contacts, time_s, gait, shift))
+    return np.stack(columns, axis=-1)
+
+
+def gait_match(contacts: np.ndarray, time_s: np.ndarray) -> dict[str, float]:
+    """Trajectory-level agreement with each gait (best over phase shifts)."""
+    feats = gait_agreement_features(contacts, time_s)
+    return {g: float(feats[:, i].mean()) for i, g in enumerate(GAITS)}
+
+
+def gait_margin(match: dict[str, float], gait: str) -> float:
+    return match[gait] - max(v for g, v in match.items() if g != gait)
