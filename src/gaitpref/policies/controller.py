@@ -1,0 +1,141 @@
+"""A model-based, task-conditioned gait controller that needs no training.
+
+A phase-based foot trajectory generator for the commanded gait (the same patterns as the
+reward's), stride from the commanded velocity with a speed integral, body pitch from
+leg-length differences plus attitude feedback, foot targets rotated by the measured attitude,
+analytic leg IK, and load compensation for the soft kp = 5 servos.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitpref.policies import leg_ik
+from gaitpref.robot import model as robot
+from gaitpref.sim import kinematics as kin
+from gaitpref.task.gaits import PATTERNS
+from gaitpref.task.omega import GAITS
+
+_PATTERN_LIST = [PATTERNS[g] for g in GAITS]
+_CYCLE = np.array([p.cycle_s for p in _PATTERN_LIST])
+_STANCE = np.array([p.stance_ratio for p in _PATTERN_LIST])
+_OFFSETS = np.array([p.offsets for p in _PATTERN_LIST])
+_HIP_X = robot.HIP_POSITIONS[:, 0]
+_FRONT = np.array([1.0, 1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    height: float = 0.135  # nominal foot depth below the hips
+    crouch_at_max_pitch: float = 0.02  # lower the body a little at |pitch| = 0.3
+    lift: tuple[float, float, float] = (0.035, 0.035, 0.03)  # swing height per gait
+    ramp_s: float = 0.5  # ramp speed, pitch and lift in over this long after a reset
+    speed_integral_gain: float = 1.5
+    speed_integral_limit: float = 0.3
+    speed_feedback: float = 0.15  # foot placement per m/s of speed error
+    lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
+    pitch_feedback: float = 0.15  # leg length per rad of pitch error
+    pitch_integral_gain: float = 0.6
+    roll_feedback: float = 0.15
+    load_compensation: float = 1.5
+    stance_width: float = 0.0
+    # fraction of the body pitch the feet are kept gravity-vertical for: the hips' forward
+    # range (hip >= -0.42 rad) cannot hold the feet under them at nose-down pitch
+    pitch_compensation: float = 1.0
+    foot_offset_x: float = 0.0
+    lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
+
+
+class GaitController:
+    name = "controller"
+
+    def __init__(self, config: ControllerConfig = ControllerConfig()):
+        self.config = config
+        self._speed_i: np.ndarray | None = None
+        self._pitch_i: np.ndarray | None = None
+
+    def _state(self, n: int, new_episode: np.ndarray) -> None:
+        if self._speed_i is None or len(self._speed_i) != n:
+            self._speed_i = np.zeros(n)
+            self._pitch_i = np.zeros(n)
+        self._speed_i[new_episode] = 0.0
+        self._pitch_i[new_episode] = 0.0
+
+    def act(self, observation: dict[str, np.ndarray], omega: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        omega = np.atleast_2d(np.asarray(omega, dtype=np.float64))
+        t = np.asarray(observation["time"], dtype=np.float64)
+        n = len(t)
+        self._state(n, t < 1e-9)
+        quat = observation["base_quat"]
+        gait = np.argmax(omega[:, 2:5], axis=1)
+        ramp = np.clip(t / cfg.ramp_s, 0.0, 1.0)
+        v_cmd = omega[:, 0] * ramp
+        pitch_cmd = omega[:, 1] * ramp
+        dt = robot.CONTROL_DT
+
+        v_meas = kin.forward_velocity(quat, observation["base_lin_vel"])
+        v_lat = kin.lateral_velocity(quat, observation["base_lin_vel"])
+        pitch_meas = kin.pitch(quat)
+        roll_meas = kin.roll(quat)
+        self._speed_i = np.clip(self._speed_i + cfg.speed_integral_gain * (v_cmd - v_meas) * dt * (ramp > 0.5),
+                                -cfg.speed_integral_limit, cfg.speed_integral_limit)
+        self._pitch_i = np.clip(self._pitch_i + cfg.pitch_integral_gain * (pitch_cmd - pitch_meas) * dt,
+                                -0.15, 0.15)
+
+        # phase of each leg in the commanded gait
+        cycle, stance_ratio = _CYCLE[gait], _STANCE[gait]
+        phase = np.mod((t + cfg.lead_s) / cycle, 1.0)
+        leg_phase = np.mod(phase[:, None] + _OFFSETS[gait], 1.0)  # (N, 4)
+        in_stance = leg_phase < stance_ratio[:, None]
+        stance_progress = np.clip(leg_phase / stance_ratio[:, None], 0, 1)
+        swing_progress = np.clip((leg_phase - stance_ratio[:, None]) / (1 - stance_ratio[:, None]), 0, 1)
+
+        # stride: the foot travels v * stance time backwards while on the ground
+        v_eff = v_cmd + self._speed_i
+        stride = (v_eff * cycle * stance_ratio)[:, None]
+        placement = cfg.speed_feedback * (v_meas - v_cmd)[:, None]
+        smooth = 0.5 - 0.5 * np.cos(np.pi * swing_progress)
+        x_stance = stride / 2 - stride * stance_progress
+        x_swing = -stride / 2 + (stride + placement) * smooth
+        x = np.where(in_stance, x_stance, x_swing) + cfg.foot_offset_x
+        y = np.broadcast_to(cfg.lateral_feedback * v_lat[:, None] + robot.SIDE * cfg.stance_width, (n, 4))
+
+        lift = np.array(cfg.lift)[gait][:, None] * np.clip(t / (0.5 * cfg.ramp_s), 0, 1)[:, None]
+        crouch = cfg.crouch_at_max_pitch * np.abs(pitch_cmd) / 0.3
+        pitch_target = pitch_cmd + self._pitch_i  # the integral trims steady pitch bias
+        height = (cfg.height - crouch)[:, None] + _HIP_X * np.sin(pitch_target)[:, None]
+        height = height + cfg.pitch_feedback * (pitch_target - pitch_meas)[:, None] * _FRONT
+        height = height - cfg.roll_feedback * roll_meas[:, None] * robot.SIDE
+        z = -height + np.where(in_stance, 0.0, lift * np.sin(np.pi * swing_progress))
+
+        # foot targets are world-aligned (gravity-vertical); express them in the base frame
+        foot_world = np.stack([x, y, z], axis=-1)  # (N, 4, 3), heading frame
+        rot = self._attitude(roll_meas, cfg.pitch_compensation * pitch_meas)  # (N, 3, 3) heading-frame -> base
+        foot_base = np.einsum("nij,nlj->nli", rot, foot_world)
+        joints, alpha, gamma = leg_ik.foot_ik(foot_base)
+
+        # load compensation: share the weight among the feet meant to be on the ground
+        n_stance = np.maximum(in_stance.sum(axis=1, keepdims=True), 1)
+        force_world = np.zeros((n, 4, 3))
+        force_world[..., 2] = np.where(in_stance, robot.MASS * 9.81 / n_stance, 0.0)
+        force_base = np.einsum("nij,nlj->nli", rot, force_world)
+        offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
+        return joints + offsets.reshape(n, 12)
+
+    @staticmethod
+    def _attitude(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+        """Rotation taking heading-frame vectors into the base frame for a body at the given
+        nose-up pitch and left-up roll."""
+        cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+        # base = R_y(-pitch) R_x(roll) applied to heading frame -> base-to-heading matrix B;
+        # we need B^T. Nose up = rotation about -y; left side up = rotation about -x.
+        one, zero = np.ones_like(cp), np.zeros_like(cp)
+        ry = np.stack([np.stack([cp, zero, -sp], -1), np.stack([zero, one, zero], -1),
+                       np.stack([sp, zero, cp], -1)], -2)  # about -y by pitch (body->heading)
+        rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1),
+                       np.stack([zero, sr, cr], -1)], -2)  # about -x by roll (body->heading)
+        body_to_heading = ry @ rx
+        return np.transpose(body_to_heading, (0, 2, 1))

@@ -1,0 +1,224 @@
+"""A vectorised MuJoCo environment of many Pupper v3 robots, conditioned on omega.
+
+Physics for all robots is stepped in C by `mujoco.rollout` over a thread pool (both cores),
+5 substeps of 4 ms per 50 Hz control step. The API follows Gymnasium's vector-env
+conventions: `reset(seed) -> (obs, info)`, `step(actions) -> (obs, reward, terminated,
+truncated, info)` with automatic reset of finished robots (the returned obs is then the
+first observation of the new episode and `info["final"]` marks them).
+
+Observations are a dict of arrays with a leading batch axis (see `OBS_KEYS`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mj_rollout
+
+from gaitpref.robot import model as robot
+from gaitpref.sim import kinematics as kin
+from gaitpref.task.gaits import GAITS, agreement_per_step
+from gaitpref.task.reward import RewardFeatures, RewardWeights, reward
+
+OBS_KEYS = ("time", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "gravity",
+            "joint_pos", "joint_vel", "last_action", "contacts")
+
+_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_QPOS = slice(1, 1 + 19)  # FULLPHYSICS layout: time, qpos (19), qvel (18)
+_QVEL = slice(20, 20 + 18)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    episode_seconds: float = 20.0
+    fall_height: float = 0.065  # base centre below this: the body is on the ground
+    fall_up_z: float = 0.5  # body up-axis z below this (tilt > 60 degrees) is a fall
+    contact_force: float = 1.0  # N on a foot's touch sensor to count as contact
+    init_noise: float = 0.02  # rad of joint noise at reset
+    push_interval_s: float = 0.0  # 0 disables pushes
+    push_speed: float = 0.3  # m/s kick to the base's horizontal velocity
+    friction_range: tuple[float, float] = (1.0, 1.0)  # per-robot floor friction scale
+    nthread: int = 2
+    reward_weights: RewardWeights = field(default_factory=RewardWeights)
+
+
+class PupperVecEnv:
+    """`num_envs` Pupper v3 robots. Actions are joint position targets (num_envs, 12)."""
+
+    metadata = {"autoreset_mode": "next_step"}
+
+    def __init__(self, num_envs: int, config: EnvConfig = EnvConfig(), seed: int = 0):
+        self.num_envs = int(num_envs)
+        self.config = config
+        self.control_dt = robot.CONTROL_DT
+        self.substeps = robot.SUBSTEPS
+        self.max_steps = int(round(config.episode_seconds / self.control_dt))
+        base_model = robot.load_model()
+        self.model = base_model
+        self._rng = np.random.default_rng(seed)
+        self.models = [base_model] * self.num_envs
+        if config.friction_range != (1.0, 1.0):
+            self.models = [self._with_friction(base_model) for _ in range(self.num_envs)]
+        self._datas = [mujoco.MjData(base_model) for _ in range(config.nthread)]
+        self._runner = mj_rollout.Rollout(nthread=config.nthread)
+        self._scratch = mujoco.MjData(base_model)
+        self._nstate = mujoco.mj_stateSize(base_model, _STATE_SPEC)
+        self._touch_adr = np.array([base_model.sensor(f"{leg}_touch").adr[0] for leg in robot.LEGS])
+        self.lower, self.upper = robot.joint_limits(base_model)
+
+        n = self.num_envs
+        self.state = np.zeros((n, self._nstate))
+        self.omega = np.tile(np.array([0.0, 0.0, 1.0, 0.0, 0.0]), (n, 1))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.last_action = np.tile(robot.DEFAULT_POSE, (n, 1))
+        self.contacts = np.zeros((n, 4))
+        self.torque = np.zeros((n, 12))
+        self._next_push = np.full(n, np.inf)
+        self._pending_reset = np.zeros(n, dtype=bool)
+        self._out_state = np.zeros((n, self.substeps, self._nstate))
+        self._out_sensor = np.zeros((n, self.substeps, base_model.nsensordata))
+
+    # configuration ----------------------------------------------------------------------------
+    def _with_friction(self, base: mujoco.MjModel) -> mujoco.MjModel:
+        m = mujoco.MjModel.from_xml_path(str(robot.model_path()))
+        scale = self._rng.uniform(*self.config.friction_range)
+        m.geom_friction[:, 0] = base.geom_friction[:, 0] * scale
+        return m
+
+    def set_omega(self, omega: np.ndarray, env_ids: np.ndarray | None = None) -> None:
+        omega = np.asarray(omega, dtype=np.float64)
+        if env_ids is None:
+            self.omega[:] = np.broadcast_to(omega, self.omega.shape)
+        else:
+            self.omega[env_ids] = omega
+
+    # reset ------------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        if options and "omega" in options:
+            self.set_omega(options["omega"])
+        self._reset_envs(np.arange(self.num_envs))
+        return self.observe(), {}
+
+    def _reset_envs(self, ids: np.ndarray) -> None:
+        d = self._scratch
+        for i in ids:
+            mujoco.mj_resetData(self.model, d)
+            d.qpos[7:] = robot.DEFAULT_POSE + self._rng.normal(0, self.config.init_noise, 12)
+            d.qpos[2] = robot.STAND_HEIGHT + 0.003
+            mujoco.mj_forward(self.model, d)
+            mujoco.mj_getState(self.model, d, self.state[i], _STATE_SPEC)
+        self.steps[ids] = 0
+        self.last_action[ids] = robot.DEFAULT_POSE
+        self.contacts[ids] = 1.0
+        self.torque[ids] = 0.0
+        if self.config.push_interval_s > 0:
+            self._next_push[ids] = self._rng.uniform(0.5, 1.0, len(ids)) * self.config.push_interval_s
+        self._pending_reset[ids] = False
+
+    # step -------------------------------------------------------------------------------------
+    def step(self, actions: np.ndarray):
+        pending = np.flatnonzero(self._pending_reset)
+        if len(pending):
+            self._reset_envs(pending)
+        actions = np.clip(np.asarray(actions, dtype=np.float64), self.lower, self.upper)
+        self._apply_pushes()
+        control = np.repeat(actions[:, None, :], self.substeps, axis=1)
+        self._runner.rollout(self.models, self._datas, self.state, control,
+                             nstep=self.substeps, state=self._out_state, sensordata=self._out_sensor)
+        new_state = self._out_state[:, -1]
+        unstable = ~np.all(np.isfinite(new_state), axis=1) | (np.abs(new_state[:, _QVEL]).max(axis=1) > 1e3)
+        self.state[:] = np.where(unstable[:, None], self.state, new_state)
+        touch = self._out_sensor[:, :, self._touch_adr]
+        self.contacts = (np.mean(touch > self.config.contact_force, axis=1) >= 0.5).astype(np.float64)
+        q, qd = self.state[:, _QPOS][:, 7:], self.state[:, _QVEL][:, 6:]
+        self.torque = np.clip(robot.KP * (actions - q) - robot.KD * qd,
+                              -robot.TORQUE_LIMIT, robot.TORQUE_LIMIT)
+        prev_action = self.last_action.copy()
+        self.last_action = actions
+        self.steps += 1
+
+        obs = self.observe()
+        rew = self._reward(obs, actions, prev_action)
+        fell = self.fallen(obs)
+        terminated = fell | unstable
+        truncated = (self.steps >= self.max_steps) & ~terminated
+        done = terminated | truncated
+        info = {"fell": fell, "unstable": unstable, "final": done}
+        self._pending_reset |= done
+        return obs, rew, terminated, truncated, info
+
+    def _apply_pushes(self) -> None:
+        if self.config.push_interval_s <= 0:
+            return
+        t = self.steps * self.control_dt
+        due = np.flatnonzero(t >= self._next_push)
+        if len(due) == 0:
+            return
+        angle = self._rng.uniform(0, 2 * np.pi, len(due))
+        kick = self.config.push_speed * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        self.state[due, _QVEL.start:_QVEL.start + 2] += kick
+        self._next_push[due] = t[due] + self.config.push_interval_s
+
+    # observation ------------------------------------------------------------------------------
+    def observe(self) -> dict[str, np.ndarray]:
+        qpos, qvel = self.state[:, _QPOS], self.state[:, _QVEL]
+        quat = qpos[:, 3:7]
+        return {
+            "time": self.steps * self.control_dt,
+            "base_pos": qpos[:, 0:3].copy(),
+            "base_quat": quat.copy(),
+            "base_lin_vel": qvel[:, 0:3].copy(),
+            "base_ang_vel": qvel[:, 3:6].copy(),
+            "gravity": kin.gravity_in_base(quat),
+            "joint_pos": qpos[:, 7:].copy(),
+            "joint_vel": qvel[:, 6:].copy(),
+            "last_action": self.last_action.copy(),
+            "contacts": self.contacts.copy(),
+        }
+
+    def fallen(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        up_z = kin.up_axis_z(obs["base_quat"])
+        return (obs["base_pos"][:, 2] < self.config.fall_height) | (up_z < self.config.fall_up_z)
+
+    def step_record(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """What a trajectory keeps of the step just taken (see gaitpref.sim.record)."""
+        return {
+            "time": obs["time"], "qpos": self.state[:, _QPOS].copy(),
+            "base_pos": obs["base_pos"], "base_quat": obs["base_quat"],
+            "base_lin_vel": obs["base_lin_vel"], "base_ang_vel": obs["base_ang_vel"],
+            "forward_velocity": kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"]),
+            "pitch": kin.pitch(obs["base_quat"]), "contacts": obs["contacts"],
+            "joint_pos": obs["joint_pos"], "joint_vel": obs["joint_vel"],
+            "action": self.last_action.copy(), "torque": self.torque.copy(),
+        }
+
+    def _reward(self, obs, actions, prev_action) -> np.ndarray:
+        """r_omega for this step, with each gait's pattern on the env's own clock (shift 0)."""
+        t = obs["time"]
+        agreement = np.stack([agreement_per_step(obs["contacts"], t, g) for g in GAITS], axis=-1)
+        ang = obs["base_ang_vel"]
+        feats = RewardFeatures(
+            forward_velocity=torch.as_tensor(kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"]))[:, None],
+            pitch=torch.as_tensor(kin.pitch(obs["base_quat"]))[:, None],
+            gait_agreement=torch.as_tensor(agreement)[:, None, :],
+            action_rate=torch.as_tensor(np.sum((actions - prev_action) ** 2, axis=1))[:, None],
+            torque=torch.as_tensor(np.sum(self.torque ** 2, axis=1))[:, None],
+            body_rate=torch.as_tensor(ang[:, 0] ** 2 + ang[:, 2] ** 2)[:, None],
+        )
+        with torch.no_grad():
+            r = reward(feats, torch.as_tensor(self.omega), self.config.reward_weights)
+        return r[:, 0].numpy()
+
+    def close(self) -> None:
+        self._runner.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
