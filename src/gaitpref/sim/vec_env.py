@@ -131,7 +131,12 @@ class PupperVecEnv:
         self._runner.rollout(self.models, self._datas, self.state, control,
                              nstep=self.substeps, state=self._out_state, sensordata=self._out_sensor)
         new_state = self._out_state[:, -1]
-        unstable = ~np.all(np.isfinite(new_state), axis=1) | (np.abs(new_state[:, _QVEL]).max(axis=1) > 1e3)
+        # MuJoCo resets a diverging simulation itself (bad qacc/qvel warnings), which shows as
+        # a clock that did not advance; also catch what it lets through
+        expected_time = self.state[:, 0] + self.substeps * robot.PHYSICS_DT
+        unstable = (~np.all(np.isfinite(new_state), axis=1)
+                    | (np.abs(new_state[:, 0] - expected_time) > 1e-6)
+                    | (np.nan_to_num(np.abs(new_state[:, _QVEL]), nan=np.inf).max(axis=1) > 1e3))
         self.state[:] = np.where(unstable[:, None], self.state, new_state)
         touch = self._out_sensor[:, :, self._touch_adr]
         self.contacts = (np.mean(touch > self.config.contact_force, axis=1) >= 0.5).astype(np.float64)

@@ -1,0 +1,69 @@
+import numpy as np
+
+from gaitpref.policies.controller import GaitController
+from gaitpref.robot import model as robot
+from gaitpref.sim.vec_env import OBS_KEYS, EnvConfig, PupperVecEnv
+
+
+def test_model_figures_match_the_reference():
+    m = robot.load_model()
+    assert abs(sum(m.body_mass) - 3.18) < 1e-6
+    assert m.opt.timestep == 0.004 and m.nu == 12
+    assert np.allclose(m.actuator_gainprm[:, 0], 5.0) and np.allclose(m.actuator_biasprm[:, 2], -0.25)
+    assert np.allclose(m.actuator_forcerange, [[-3, 3]] * 12)
+    assert np.allclose(m.qpos0[7:], robot.DEFAULT_POSE)
+    lo, hi = robot.joint_limits(m)
+    assert np.allclose(lo[:3], [-1.22, -0.42, -2.79]) and np.allclose(hi[:3], [2.51, 3.14, 0.71])
+
+
+def test_step_shapes_reward_and_autoreset():
+    env = PupperVecEnv(4, EnvConfig(episode_seconds=0.2))
+    omega = np.array([[0.2, 0.0, 1, 0, 0]] * 4)
+    env.set_omega(omega)
+    obs, info = env.reset(seed=0)
+    assert set(OBS_KEYS) <= set(obs) and obs["joint_pos"].shape == (4, 12)
+    policy = GaitController()
+    truncated = np.zeros(4, bool)
+    for _ in range(10):
+        obs, rew, terminated, truncated, info = env.step(policy.act(obs, omega))
+        assert rew.shape == (4,) and np.all(np.isfinite(rew))
+    assert truncated.all() and info["final"].all()  # 0.2 s episodes end at step 10
+    obs, *_ = env.step(policy.act(obs, omega))
+    assert np.allclose(obs["time"], 0.02)  # finished robots were reset before this step
+    env.close()
+
+
+def test_fall_is_detected_and_reported():
+    env = PupperVecEnv(2, EnvConfig())
+    env.reset(seed=0)
+    # robot 1 starts lying on its side (90 degrees of roll), robot 0 stands
+    env.state[1, 4:8] = [np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0]
+    env.state[1, 3] = 0.08
+    _, _, terminated, _, info = env.step(np.tile(robot.DEFAULT_POSE, (2, 1)))
+    assert info["fell"].tolist() == [False, True] and terminated.tolist() == [False, True]
+    env.close()
+
+
+def test_instability_resets_and_reports_without_crashing():
+    env = PupperVecEnv(3, EnvConfig())
+    obs, _ = env.reset(seed=0)
+    env.state[1, 25] = np.nan  # corrupt one robot's velocity
+    obs, rew, terminated, _, info = env.step(np.tile(robot.DEFAULT_POSE, (3, 1)))
+    assert info["unstable"].tolist() == [False, True, False]
+    assert terminated[1] and np.all(np.isfinite(rew[[0, 2]]))
+    obs, *_ = env.step(np.tile(robot.DEFAULT_POSE, (3, 1)))
+    assert np.all(np.isfinite(env.state))
+    env.close()
+
+
+def test_pushes_and_friction_randomisation_run():
+    env = PupperVecEnv(8, EnvConfig(push_interval_s=0.5, friction_range=(0.6, 1.4)), seed=3)
+    frictions = {m.geom_friction[0, 0] for m in env.models}
+    assert len(frictions) > 1
+    omega = np.array([[0.0, 0.0, 1, 0, 0]] * 8)
+    obs, _ = env.reset(seed=3)
+    policy = GaitController()
+    for _ in range(60):
+        obs, *_ = env.step(policy.act(obs, omega))
+    assert np.all(np.isfinite(env.state))
+    env.close()
