@@ -1,0 +1,129 @@
+"""LanguageConfig: defaults < gaitpref.toml [language] < GAITPREF_LLM_* env vars < CLI flags."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+from gaitpref.errors import ConfigError
+
+BACKENDS = ("offline", "openai", "random")
+CONFIG_FILE = "gaitpref.toml"
+CACHE_ENV = "GAITPREF_LLM_CACHE"
+_OFF = {"off", "0", "false", "no"}
+_ON = {"on", "1", "true", "yes"}
+
+
+@dataclass(frozen=True)
+class LanguageConfig:
+    backend: str = "offline"
+    base_url: str = "https://api.openai.com/v1"
+    model: str = "gpt-4o-mini"
+    api_key_env: str = "OPENAI_API_KEY"  # the *name* of the variable holding the key
+    temperature: float = 0.7
+    timeout_s: float = 60.0
+    max_retries: int = 2  # re-asks after an invalid answer, and retries after 5xx/timeouts
+    cache: bool = True
+    n_examples: int = 6  # in-context examples from the behaviour library
+    examples: str = "similar"  # "similar" (nearest by embedding) or "fixed" (a spread subset)
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend {self.backend!r} is not one of {', '.join(BACKENDS)}")
+        if self.examples not in ("similar", "fixed"):
+            raise ConfigError(f"examples must be 'similar' or 'fixed', got {self.examples!r}")
+        if not self.base_url.startswith(("http://", "https://")):
+            raise ConfigError(f"base_url must start with http:// or https://, got {self.base_url!r}")
+        if not self.model.strip():
+            raise ConfigError("model must not be empty")
+        if not 0.0 <= self.temperature <= 2.0:
+            raise ConfigError(f"temperature must be in [0, 2], got {self.temperature}")
+        if not self.timeout_s > 0:
+            raise ConfigError(f"timeout_s must be positive, got {self.timeout_s}")
+        if not 0 <= self.max_retries <= 10:
+            raise ConfigError(f"max_retries must be in [0, 10], got {self.max_retries}")
+        if not 0 <= self.n_examples <= 50:
+            raise ConfigError(f"n_examples must be in [0, 50], got {self.n_examples}")
+
+    def replace(self, **changes: Any) -> "LanguageConfig":
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+_TYPES = {f.name: f.type for f in fields(LanguageConfig)}
+ENV_VARS = {
+    "GAITPREF_LLM_BACKEND": "backend",
+    "GAITPREF_LLM_BASE_URL": "base_url",
+    "GAITPREF_LLM_MODEL": "model",
+    "GAITPREF_LLM_API_KEY_ENV": "api_key_env",
+    "GAITPREF_LLM_TEMPERATURE": "temperature",
+    "GAITPREF_LLM_TIMEOUT_S": "timeout_s",
+    "GAITPREF_LLM_MAX_RETRIES": "max_retries",
+    CACHE_ENV: "cache",
+}
+
+
+def _coerce(name: str, value: Any, source: str) -> Any:
+    kind = _TYPES[name]
+    try:
+        if kind == "bool":
+            if isinstance(value, bool):
+                return value
+            text = str(value).strip().lower()
+            if text in _OFF:
+                return False
+            if text in _ON:
+                return True
+            raise ValueError("expected on/off")
+        if kind == "int":
+            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
+                raise ValueError("expected an integer")
+            return int(value)
+        if kind == "float":
+            if isinstance(value, bool):
+                raise ValueError("expected a number")
+            return float(value)
+        if not isinstance(value, str):
+            raise ValueError("expected a string")
+        return value
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{source}: {name}={value!r}: {exc}") from None
+
+
+def read_file(path: Path) -> dict[str, Any]:
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML: {exc}") from None
+    table = doc.get("language", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: [language] must be a table")
+    unknown = sorted(set(table) - set(_TYPES))
+    if unknown:
+        raise ConfigError(f"{path}: unknown [language] keys: {', '.join(unknown)}")
+    return {k: _coerce(k, v, str(path)) for k, v in table.items()}
+
+
+def load_config(path: str | Path | None = None, env: Mapping[str, str] | None = None,
+                **overrides: Any) -> LanguageConfig:
+    """Build the config. `path` None means ./gaitpref.toml if it exists; overrides that are
+    None are ignored (unset CLI flags)."""
+    env = os.environ if env is None else env
+    values: dict[str, Any] = {}
+    file = Path(path) if path is not None else Path.cwd() / CONFIG_FILE
+    if path is not None or file.is_file():
+        values.update(read_file(file))
+    for var, name in ENV_VARS.items():
+        if env.get(var, "").strip():
+            values[name] = _coerce(name, env[var].strip(), f"${var}")
+    for name, value in overrides.items():
+        if name not in _TYPES:
+            raise ConfigError(f"unknown language option {name!r}")
+        if value is not None:
+            values[name] = _coerce(name, value, "option")
+    return LanguageConfig(**values)
