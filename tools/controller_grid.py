@@ -4,12 +4,13 @@ from gaitpref.policies.controller import GaitController, ControllerConfig
 from gaitpref.task.omega import Omega
 gait = sys.argv[1]
 over = json.loads(sys.argv[2]) if len(sys.argv)>2 else {}
+seed = int(sys.argv[3]) if len(sys.argv)>3 else 0
 for k,v in list(over.items()):
     if isinstance(v,list): over[k]=tuple(v)
 vs=[-0.5,-0.25,0,0.25,0.5] if gait!="bound" else [-0.25,0,0.25]
 ps=[-0.3,0,0.3] if gait!="bound" else [-0.15,0,0.15]
 oms=[Omega.make(v,p,gait) for v in vs for p in ps]
-t=time.time(); recs=rollout_batch(oms, RolloutSpec(seconds=10), policy=GaitController(ControllerConfig(**over))); 
+t=time.time(); recs=rollout_batch(oms, RolloutSpec(seconds=10, seed=seed), policy=GaitController(ControllerConfig(**over))); 
 worst_v=worst_p=0; minm=1; minmar=1; falls=0
 for o,r in zip(oms,recs):
     s=summarize(r)

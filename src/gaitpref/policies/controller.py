@@ -3,7 +3,8 @@
 A phase-based foot trajectory generator for the commanded gait (the same patterns as the
 reward's), stride from the commanded velocity with a speed integral, body pitch from
 leg-length differences plus attitude feedback, foot targets rotated by the measured attitude,
-analytic leg IK, and load compensation for the soft kp = 5 servos.
+analytic leg IK, and load compensation (weight plus a forward drive force) for the soft
+kp = 5 servos.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ class ControllerConfig:
     lift: tuple[float, float, float] = (0.035, 0.035, 0.03)  # swing height per gait
     ramp_s: float = 0.5  # ramp speed, pitch and lift in over this long after a reset
     speed_integral_gain: float = 1.5
-    speed_integral_limit: float = 0.3
+    speed_integral_limit: float = 0.15
     speed_feedback: float = 0.15  # foot placement per m/s of speed error
     lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
     pitch_feedback: float = 0.15  # leg length per rad of pitch error
@@ -45,6 +46,11 @@ class ControllerConfig:
     # range (hip >= -0.42 rad) cannot hold the feet under them at nose-down pitch
     pitch_compensation: float = 1.0
     foot_offset_x: float = 0.0
+    # forward ground force shared by the stance feet, added to the load compensation: the soft
+    # servos alone lag the stance sweep (foot travel about a third of the target's), so the
+    # body was carried at about half the commanded speed
+    drive_force: float = 10.0  # N per m/s of command
+    speed_force_gain: float = 20.0  # N per m/s of speed error
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
 
 
@@ -121,6 +127,9 @@ class GaitController:
         n_stance = np.maximum(in_stance.sum(axis=1, keepdims=True), 1)
         force_world = np.zeros((n, 4, 3))
         force_world[..., 2] = np.where(in_stance, robot.MASS * 9.81 / n_stance, 0.0)
+        # the ground pushing the feet forward pushes the body forward
+        push = cfg.drive_force * v_cmd + cfg.speed_force_gain * (v_cmd - v_meas)
+        force_world[..., 0] = np.where(in_stance, push[:, None] / n_stance, 0.0)
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
         offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
         return joints + offsets.reshape(n, 12)
