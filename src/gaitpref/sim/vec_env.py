@@ -11,6 +11,7 @@ Observations are a dict of arrays with a leading batch axis (see `OBS_KEYS`).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import mujoco
@@ -41,7 +42,7 @@ class EnvConfig:
     push_interval_s: float = 0.0  # 0 disables pushes
     push_speed: float = 0.3  # m/s kick to the base's horizontal velocity
     friction_range: tuple[float, float] = (1.0, 1.0)  # per-robot floor friction scale
-    nthread: int = 2
+    nthread: int = 0  # 0: $GAITPREF_SIM_THREADS, else 2 (one per core here)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
 
 
@@ -62,8 +63,9 @@ class PupperVecEnv:
         self.models = [base_model] * self.num_envs
         if config.friction_range != (1.0, 1.0):
             self.models = [self._with_friction(base_model) for _ in range(self.num_envs)]
-        self._datas = [mujoco.MjData(base_model) for _ in range(config.nthread)]
-        self._runner = mj_rollout.Rollout(nthread=config.nthread)
+        nthread = config.nthread or int(os.environ.get("GAITPREF_SIM_THREADS", "2"))
+        self._datas = [mujoco.MjData(base_model) for _ in range(nthread)]
+        self._runner = mj_rollout.Rollout(nthread=nthread)
         self._scratch = mujoco.MjData(base_model)
         self._nstate = mujoco.mj_stateSize(base_model, _STATE_SPEC)
         self._touch_adr = np.array([base_model.sensor(f"{leg}_touch").adr[0] for leg in robot.LEGS])
