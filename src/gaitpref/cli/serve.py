@@ -1,15 +1,97 @@
-"""`gaitpref serve`: placeholder until the web app lands."""
+"""`gaitpref serve`: the interactive web app (FastAPI + uvicorn).
+
+Describe a behaviour, rank a few candidates, get it. Data (SQLite + rollout files) lives in
+--data-dir (default: $GAITPREF_DATA_DIR, else the user's data directory)."""
 
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
+
+DATA_ENV = "GAITPREF_DATA_DIR"
+
+
+def default_data_dir() -> Path:
+    env = os.environ.get(DATA_ENV)
+    if env:
+        return Path(env).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir("gaitpref"))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--host", default="127.0.0.1")
-    parser.add_argument("--port", type=int, default=8000)
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks a free one)")
+    parser.add_argument("--db", type=Path, default=None,
+                        help="SQLite file (default DATA_DIR/gaitpref.sqlite3)")
+    parser.add_argument("--data-dir", type=Path, default=None,
+                        help=f"where the database and rollouts live (default ${DATA_ENV} or the "
+                             "user data directory)")
+    parser.add_argument("--backend", choices=("offline", "openai", "random"), default="offline",
+                        help="candidate generator (default offline: the embedded prior)")
+    parser.add_argument("--policy", choices=("controller", "learned"), default="controller",
+                        help="policy that plays each omega (default controller)")
+    parser.add_argument("--seconds", type=float, default=10.0,
+                        help="length of each rollout in seconds (default 10)")
+    parser.add_argument("--no-videos", action="store_true",
+                        help="do not render MP4s in the background (they are still rendered on "
+                             "request for export)")
+    parser.add_argument("--study", type=Path, default=None,
+                        help="run the user study described by this TOML file")
+    parser.add_argument("--log-level", default="warning")
 
 
 def run(args: argparse.Namespace) -> int:
-    print("gaitpref serve: the web app is not yet available (see the open issue for it)")
+    from gaitpref.errors import ConfigError
+
+    if not 0 <= args.port <= 65535:
+        raise ConfigError(f"--port must be in [0, 65535], got {args.port}")
+    if not 0.5 <= args.seconds <= 60:
+        raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
+    if args.study is not None and not args.study.is_file():
+        raise ConfigError(f"no study file {args.study}")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    data_dir = (args.data_dir or default_data_dir()).expanduser()
+    try:
+        data_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the data directory {data_dir}: {exc}") from None
+
+    import uvicorn
+
+    from gaitpref.app.server import Settings, create_app
+
+    settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
+                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
+                        study=args.study)
+    if args.study is not None:
+        from gaitpref.app.study import attach_study
+
+        app = create_app(settings)
+        attach_study(app, args.study)
+    else:
+        app = create_app(settings)
+    print(f"gaitpref serve: data in {data_dir}, database {settings.db}", flush=True)
+    config = uvicorn.Config(app, host=args.host, port=args.port, log_level=args.log_level,
+                            access_log=False)
+    server = uvicorn.Server(config)
+    _announce(server, args.host)
+    server.run()
     return 0
+
+
+def _announce(server, host: str) -> None:
+    """Print the URL once uvicorn is listening (the port may have been 0)."""
+    original = server.startup
+
+    async def startup(sockets=None):
+        await original(sockets=sockets)
+        for s in server.servers:
+            for sock in s.sockets:
+                port = sock.getsockname()[1]
+                print(f"gaitpref serve: ready on http://{host}:{port}/", flush=True)
+                return
+
+    server.startup = startup
