@@ -1,0 +1,39 @@
+"""`gaitpref bench train`: env steps per second of PPO training (rollout collection with the
+residual policy, plus the PPO update) for a short run; last line `train_steps_per_s=<x>`."""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="gaitpref bench train")
+    parser.add_argument("--envs", type=int, default=256)
+    parser.add_argument("--iterations", type=int, default=4, help="measured PPO iterations")
+    parser.add_argument("--steps-per-env", type=int, default=24)
+    args = parser.parse_args(argv or [])
+    from gaitpref.train.config import PPOSettings, TrainConfig
+    from gaitpref.train.runner import Trainer
+
+    n = args.envs * args.steps_per_env
+    cfg = TrainConfig(total_steps=n, num_envs=args.envs, save_interval=10**9,
+                      ppo=PPOSettings(num_steps_per_env=args.steps_per_env))
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer(cfg, tmp, progress=False)
+        try:
+            trainer.learn()  # one warm-up iteration
+            trainer.config = cfg.replace(total_steps=n * (1 + args.iterations))
+            start, steps0, wall0 = time.perf_counter(), trainer.steps, trainer.wall_s
+            figures = trainer.learn()
+            elapsed = time.perf_counter() - start
+            loop_s = trainer.wall_s - wall0
+            rate = (trainer.steps - steps0) / loop_s
+        finally:
+            trainer.close()
+    print(f"envs={args.envs} steps_per_env={args.steps_per_env} iterations={args.iterations} "
+          f"collect_s={figures['collect_s']:.2f} learn_s={figures['learn_s']:.2f} "
+          f"wall_s_with_checkpoints={elapsed:.1f}")
+    print(f"train_steps_per_s={rate:.0f}")
+    return 0

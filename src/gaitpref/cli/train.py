@@ -1,0 +1,65 @@
+"""`gaitpref train`: PPO training of the learned policy (rsl-rl-lib) on the batched env."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from gaitpref.errors import ConfigError
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, help="TOML file of TrainConfig fields")
+    parser.add_argument("--steps", type=int, help="total env steps (robots x control steps)")
+    parser.add_argument("--envs", type=int, help="parallel robots")
+    parser.add_argument("--out", type=Path, help="run directory (default runs/train; the resumed one)")
+    parser.add_argument("--resume", type=Path, help="continue the run in this directory (or checkpoint)")
+    parser.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    for name in ("steps", "envs"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise ConfigError(f"--{name} must be >= 1, got {value}")
+    from gaitpref.train.config import TrainConfig
+
+    if args.resume is not None:
+        from gaitpref.train.runner import saved_config
+
+        config = saved_config(args.resume)
+        if args.config is not None:
+            raise ConfigError("--resume keeps the run's config; do not pass --config")
+    else:
+        config = TrainConfig.from_toml(args.config) if args.config else TrainConfig()
+    changes = {}
+    if args.steps is not None:
+        changes["total_steps"] = args.steps
+    if args.envs is not None:
+        changes["num_envs"] = args.envs
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    config = config.replace(**changes).validate()
+    out = args.out or (_run_dir(args.resume) if args.resume else Path("runs/train"))
+    from gaitpref.train.runner import Trainer
+
+    command = "gaitpref " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    trainer = Trainer(config, out, resume=args.resume, progress=not args.no_progress, command=command)
+    try:
+        max_s = args.max_minutes * 60 if args.max_minutes else None
+        figures = trainer.learn(max_seconds=max_s)
+    finally:
+        trainer.close()
+    print(f"checkpoint: {out / 'latest.pt'}  policy: {out / 'policy.pt'}")
+    print(f"steps={trainer.steps} iterations={trainer.iteration} wall_s={trainer.wall_s:.0f} "
+          + " ".join(f"{k}={figures[k]:.4f}" for k in ("reward_per_step", "vel_err", "pitch_err",
+                                                        "gait_match", "falls_per_episode") if k in figures))
+    return 0
+
+
+def _run_dir(resume: Path) -> Path:
+    return resume if resume.is_dir() else resume.parent

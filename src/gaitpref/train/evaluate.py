@@ -1,0 +1,101 @@
+"""Evaluation of any policy on the full grid: all three gaits over velocity
+{-0.5, -0.25, 0, 0.25, 0.5} x pitch {-0.3, 0, 0.3} (45 omegas) plus random omegas, under
+nominal conditions and with pushes and per-robot floor friction, scored like the foundation
+contract (10 s rollouts, figures after the first second, `gaitpref.rollout.summarize`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
+from gaitpref.sim.vec_env import EnvConfig
+from gaitpref.task.omega import GAITS, Omega
+
+VELOCITIES = (-0.5, -0.25, 0.0, 0.25, 0.5)
+PITCHES = (-0.3, 0.0, 0.3)
+
+CONDITIONS: dict[str, EnvConfig] = {
+    "nominal": EnvConfig(episode_seconds=1e9),
+    "pushes": EnvConfig(episode_seconds=1e9, push_interval_s=2.0, push_speed=0.3, friction_range=(0.6, 1.4)),
+}
+
+
+def grid_omegas(gaits=GAITS) -> list[Omega]:
+    return [Omega.make(v, p, g) for g in gaits for v in VELOCITIES for p in PITCHES]
+
+
+def random_omegas(n: int, seed: int, gaits=GAITS) -> list[Omega]:
+    rng = np.random.default_rng(seed)
+    return [Omega.make(float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-0.3, 0.3)),
+                       gaits[int(rng.integers(len(gaits)))]) for _ in range(n)]
+
+
+@dataclass(frozen=True)
+class Result:
+    condition: str
+    set: str  # "grid" or "random"
+    omega: Omega
+    vel_err: float
+    pitch_err: float
+    gait_match: float
+    fell: bool
+
+
+def evaluate(policy_factory, conditions=("nominal", "pushes"), n_random: int = 15, seconds: float = 10.0,
+             seed: int = 0, gaits=GAITS) -> list[Result]:
+    """`policy_factory()` returns a fresh Policy (policies keep per-robot state)."""
+    grid, rand = grid_omegas(gaits), random_omegas(n_random, seed + 1000, gaits)
+    omegas = grid + rand
+    labels = ["grid"] * len(grid) + ["random"] * len(rand)
+    results = []
+    for cond in conditions:
+        spec = RolloutSpec(seconds=seconds, seed=seed, env=CONDITIONS[cond])
+        records = rollout_batch(omegas, spec, policy=policy_factory())
+        for omega, label, rec in zip(omegas, labels, records):
+            s = summarize(rec, omega)
+            results.append(Result(cond, label, omega, abs(s["mean_velocity"] - omega.velocity),
+                                  abs(s["mean_pitch"] - omega.pitch), s["gait_match"][omega.gait], s["fell"]))
+    return results
+
+
+def aggregate(results: list[Result]) -> dict[str, float]:
+    if not results:
+        return {"n": 0, "vel_err": float("nan"), "pitch_err": float("nan"), "gait_match": float("nan"),
+                "fall_rate": float("nan")}
+    return {"n": len(results),
+            "vel_err": float(np.mean([r.vel_err for r in results])),
+            "pitch_err": float(np.mean([r.pitch_err for r in results])),
+            "gait_match": float(np.mean([r.gait_match for r in results])),
+            "fall_rate": float(np.mean([r.fell for r in results]))}
+
+
+def table(results: list[Result], title: str = "") -> str:
+    lines = []
+    if title:
+        lines.append(title)
+    lines.append(f"{'condition':<9} {'set':<6} {'gait':<5} {'n':>3} {'vel_err':>8} {'pitch_err':>9} "
+                 f"{'gait_match':>10} {'fall_rate':>9}")
+    conditions = list(dict.fromkeys(r.condition for r in results))
+    for cond in conditions:
+        for subset in ("grid", "random", "all"):
+            for gait in (*GAITS, "all"):
+                rows = [r for r in results if r.condition == cond and (subset == "all" or r.set == subset)
+                        and (gait == "all" or r.omega.gait == gait)]
+                if not rows or (subset == "random" and gait != "all"):
+                    continue
+                a = aggregate(rows)
+                lines.append(f"{cond:<9} {subset:<6} {gait:<5} {a['n']:>3d} {a['vel_err']:>8.3f} "
+                             f"{a['pitch_err']:>9.3f} {a['gait_match']:>10.3f} {a['fall_rate']:>9.3f}")
+    return "\n".join(lines)
+
+
+def falls(results: list[Result]) -> list[str]:
+    return [f"{r.condition} {r.set} {r.omega}" for r in results if r.fell]
+
+
+def final_line(results: list[Result]) -> str:
+    a = aggregate(results)
+    return (f"vel_err={a['vel_err']:.4f} pitch_err={a['pitch_err']:.4f} gait_match={a['gait_match']:.4f} "
+            f"fall_rate={a['fall_rate']:.4f}")

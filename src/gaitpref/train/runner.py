@@ -1,0 +1,188 @@
+"""The training loop: rsl-rl-lib's PPO (algorithm, MLP models, rollout storage) driven by a
+runner of our own in the style of rsl-rl's OnPolicyRunner, for a tqdm progress bar with
+reward and tracking errors, TensorBoard scalars, periodic checkpoints in our policy format,
+and resuming from them.
+
+Output directory:
+    latest.pt          the newest checkpoint (policy + full PPO state), for --resume
+    model_<iter>.pt    periodic checkpoints
+    policy.pt          the final policy alone (no PPO state): small, shippable
+    config.json        the resolved TrainConfig
+    tb/                TensorBoard event files
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import time
+from pathlib import Path
+
+import torch
+
+from gaitpref.errors import ConfigError
+from gaitpref.policies.learned import PolicyMeta, PolicyNet, load_checkpoint, save_checkpoint
+from gaitpref.train.config import TrainConfig
+from gaitpref.train.env import PupperRslEnv
+
+
+def rsl_config(cfg: TrainConfig) -> dict:
+    """The train_cfg dict rsl-rl's PPO.construct_algorithm expects."""
+    p, pol = cfg.ppo, cfg.policy
+    model = lambda hidden: {"class_name": "MLPModel", "hidden_dims": list(hidden),  # noqa: E731
+                            "activation": pol.activation, "obs_normalization": True}
+    actor = model(pol.actor_hidden)
+    actor["distribution_cfg"] = {"class_name": "GaussianDistribution", "init_std": pol.init_std,
+                                 "std_type": "scalar"}
+    return {
+        "algorithm": {"class_name": "PPO", "num_learning_epochs": p.num_learning_epochs,
+                      "num_mini_batches": p.num_mini_batches, "clip_param": p.clip_param,
+                      "gamma": p.gamma, "lam": p.lam, "value_loss_coef": p.value_loss_coef,
+                      "entropy_coef": p.entropy_coef, "learning_rate": p.learning_rate,
+                      "max_grad_norm": p.max_grad_norm, "schedule": p.schedule,
+                      "desired_kl": p.desired_kl},
+        "actor": actor,
+        "critic": model(pol.critic_hidden),
+        "obs_groups": {"actor": ["actor"], "critic": ["critic"]},
+        "num_steps_per_env": p.num_steps_per_env,
+        "multi_gpu": None,
+    }
+
+
+class Trainer:
+    def __init__(self, config: TrainConfig, out_dir: Path, resume: Path | None = None,
+                 progress: bool = True, command: str = ""):
+        from rsl_rl.algorithms import PPO
+
+        self.out_dir = Path(out_dir)
+        self.progress = progress
+        self.command = command
+        self.iteration = 0
+        self.steps = 0
+        self.wall_s = 0.0
+        payload = None
+        if resume is not None:
+            payload = load_checkpoint(resume)
+            if "train" not in payload:
+                raise ConfigError(f"checkpoint {str(resume)!r} holds no training state (a shipped policy?)")
+        self.config = config.validate()
+        torch.manual_seed(config.seed)
+        torch.set_num_threads(max(1, config.torch_threads))
+        self.env = PupperRslEnv(config, seed=config.seed + (payload["train"]["iteration"] if payload else 0))
+        self.train_cfg = rsl_config(config)
+        with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models
+            self.alg = PPO.construct_algorithm(self.env.get_observations(), self.env, self.train_cfg, "cpu")
+        if payload is None:
+            last = self.alg.actor.mlp[-1]
+            with torch.no_grad():
+                last.weight.mul_(config.policy.last_layer_gain)
+                last.bias.zero_()
+        else:
+            self.alg.load(payload["train"]["alg"], None, strict=True)
+            self.iteration = int(payload["train"]["iteration"])
+            self.steps = int(payload["train"]["steps"])
+            self.wall_s = float(payload["train"]["wall_s"])
+        self.writer = None
+
+    # policy extraction ------------------------------------------------------------------------
+    def policy_net(self) -> PolicyNet:
+        actor, pol = self.alg.get_policy(), self.config.policy
+        net = PolicyNet(actor.obs_dim, tuple(pol.actor_hidden), self.env.num_actions, pol.activation,
+                        eps=float(actor.obs_normalizer.eps))
+        net.mlp.load_state_dict(actor.mlp.state_dict())
+        with torch.no_grad():
+            net.obs_mean.copy_(actor.obs_normalizer._mean.squeeze(0))
+            net.obs_std.copy_(actor.obs_normalizer._std.squeeze(0))
+        return net.eval()
+
+    def policy_meta(self) -> PolicyMeta:
+        import dataclasses
+
+        pol = self.config.policy
+        ctrl = dataclasses.asdict(self.env.controller.config) if self.env.controller is not None else None
+        return PolicyMeta(residual=pol.residual, action_scale=pol.action_scale, action_clip=pol.action_clip,
+                          controller_config=ctrl, train_steps=self.steps, train_wall_s=round(self.wall_s, 1),
+                          train_command=self.command)
+
+    def save(self, path: Path, with_state: bool = True) -> None:
+        state = None
+        if with_state:
+            state = {"alg": self.alg.save(), "iteration": self.iteration, "steps": self.steps,
+                     "wall_s": self.wall_s, "config": self.config.to_dict()}
+        save_checkpoint(path, self.policy_net(), self.policy_meta(), state)
+
+    # loop -------------------------------------------------------------------------------------
+    def learn(self, max_seconds: float | None = None) -> dict[str, float]:
+        from torch.utils.tensorboard import SummaryWriter
+        from tqdm import tqdm
+
+        cfg = self.config
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        (self.out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+        self.writer = SummaryWriter(log_dir=str(self.out_dir / "tb"), flush_secs=30)
+        bar = tqdm(total=cfg.total_steps, initial=min(self.steps, cfg.total_steps), unit="step",
+                   unit_scale=True, disable=not self.progress, mininterval=2.0, dynamic_ncols=True)
+        obs = self.env.get_observations()
+        self.alg.train_mode()
+        figures: dict[str, float] = {}
+        start_wall = time.perf_counter()
+        try:
+            while self.steps < cfg.total_steps:
+                t0 = time.perf_counter()
+                with torch.inference_mode():
+                    for _ in range(cfg.ppo.num_steps_per_env):
+                        actions = self.alg.act(obs)
+                        obs, rewards, dones, extras = self.env.step(actions)
+                        self.alg.process_env_step(obs, rewards, dones, extras)
+                    self.alg.compute_returns(obs)
+                t1 = time.perf_counter()
+                losses = self.alg.update()
+                t2 = time.perf_counter()
+                n = cfg.steps_per_iteration
+                self.steps += n
+                self.iteration += 1
+                self.wall_s += t2 - t0
+                figures = self.env.stats.pop(n)
+                figures.update({f"loss_{k}": float(v) for k, v in losses.items()})
+                figures.update(steps_per_s=n / (t2 - t0), collect_s=t1 - t0, learn_s=t2 - t1,
+                               lr=float(self.alg.learning_rate),
+                               action_std=float(self.alg.get_policy().output_std.detach().mean()))
+                bad = [k for k, v in figures.items() if not math.isfinite(v)]
+                if bad:
+                    raise FloatingPointError(f"training diverged: {', '.join(bad)} not finite")
+                self._log(figures)
+                bar.update(min(n, max(0, cfg.total_steps - bar.n)))
+                bar.set_postfix_str(f"rew {figures['reward_per_step']:+.2f} vel_err {figures['vel_err']:.3f} "
+                                    f"pitch_err {figures['pitch_err']:.3f} gait {figures['gait_match']:.2f} "
+                                    f"falls/ep {figures['falls_per_episode']:.2f}", refresh=False)
+                if self.iteration % cfg.save_interval == 0:
+                    self.save(self.out_dir / f"model_{self.iteration:05d}.pt")
+                    self.save(self.out_dir / "latest.pt")
+                if max_seconds is not None and time.perf_counter() - start_wall > max_seconds:
+                    break
+        finally:
+            bar.close()
+            self.save(self.out_dir / "latest.pt")
+            self.save(self.out_dir / "policy.pt", with_state=False)
+            self.writer.close()
+        return figures
+
+    def _log(self, figures: dict[str, float]) -> None:
+        groups = {"reward_per_step": "train", "vel_err": "track", "pitch_err": "track",
+                  "gait_match": "track", "falls_per_episode": "track"}
+        for k, v in figures.items():
+            group = groups.get(k, "loss" if k.startswith("loss_") else "perf")
+            self.writer.add_scalar(f"{group}/{k}", v, self.steps)
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def saved_config(resume: Path) -> TrainConfig:
+    """The TrainConfig a resumable checkpoint (or run directory) was trained with."""
+    payload = load_checkpoint(resume)
+    if "train" not in payload:
+        raise ConfigError(f"checkpoint {str(resume)!r} holds no training state (a shipped policy?)")
+    return TrainConfig.from_dict(payload["train"]["config"])

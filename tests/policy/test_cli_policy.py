@@ -1,0 +1,50 @@
+import subprocess
+import sys
+
+import pytest
+
+from gaitpref.cli.main import main
+
+CLI = [sys.executable, "-m", "gaitpref.cli.main"]
+
+
+def _one_line_exit_2(capsys, argv, fragment):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0], err
+
+
+def test_bad_checkpoint_path_subprocess(tmp_path):
+    proc = subprocess.run(CLI + ["eval-policy", str(tmp_path / "missing.pt")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "does not exist" in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["export", "{tmp}/missing.pt", "--format", "onnx", "--out", "{tmp}/x.onnx"], "does not exist"),
+    (["export", "{tmp}/junk.pt", "--format", "rtneural", "--out", "{tmp}/x.json"], "not readable"),
+    (["train", "--resume", "{tmp}/missing"], "does not exist"),
+    (["train", "--config", "{tmp}/missing.toml"], "does not exist"),
+    (["train", "--steps", "0"], "--steps must be"),
+    (["eval-policy", "controller", "--conditions", "moon"], "unknown condition"),
+])
+def test_cli_errors_are_one_line(capsys, tmp_path, argv, fragment):
+    (tmp_path / "junk.pt").write_text("junk")
+    _one_line_exit_2(capsys, [a.format(tmp=tmp_path) for a in argv], fragment)
+
+
+def test_export_cli(capsys, trained_checkpoint, tmp_path):
+    assert main(["export", str(trained_checkpoint / "policy.pt"), "--format", "rtneural",
+                 "--out", str(tmp_path / "p.json")]) == 0
+    assert "max abs diff" in capsys.readouterr().out
+    assert (tmp_path / "p.json").is_file()
+
+
+def test_eval_policy_cli_small(capsys, trained_checkpoint):
+    assert main(["eval-policy", str(trained_checkpoint / "policy.pt"), "--gaits", "trot",
+                 "--conditions", "nominal", "--random", "1", "--seconds", "1.5"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1].startswith("vel_err=") and "fall_rate=" in out[-1]
+    assert any(line.startswith("nominal   grid   trot") for line in out)
