@@ -1,0 +1,213 @@
+"""The LLM backend against a real chat-completions server on loopback, scripted per test."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from language_helpers import FOUR, Reply, candidates_json
+
+from gaitpref.language.cache import RecordStore
+from gaitpref.language.config import LanguageConfig
+from gaitpref.language.errors import (LLMAuthError, LLMConnectionError, LLMError,
+                                      LLMRefusalError, LLMResponseError, LLMTimeoutError)
+from gaitpref.language.llm import ChatClient, LLMGenerator
+from gaitpref.task.omega import Omega
+
+VALID = candidates_json(FOUR)
+
+
+def make(server, tmp_path, *, cache=False, embedder=None, **cfg) -> LLMGenerator:
+    cfg.setdefault("max_retries", 2)
+    cfg.setdefault("timeout_s", 5.0)
+    config = LanguageConfig(backend="openai", base_url=server.base_url, model="test-model",
+                            api_key_env="GAITPREF_TEST_KEY", cache=cache,
+                            examples="similar" if embedder else "fixed", **cfg)
+    store = RecordStore(tmp_path / "llm") if cache else None
+    client = ChatClient(config, store=store, backoff_s=0.01)
+    return LLMGenerator(config, client=client, embedder=embedder)
+
+
+def assert_four(omegas):
+    assert omegas == [Omega.make(v, p, g) for v, p, g in FOUR]
+
+
+def test_valid_json_and_the_prompt_follows_the_paper(chat_server, tmp_path, embedder, monkeypatch):
+    monkeypatch.setenv("GAITPREF_TEST_KEY", "sk-test")
+    chat_server.queue(Reply(VALID))
+    gen = make(chat_server, tmp_path, embedder=embedder, temperature=0.3)
+    prop = gen.propose_detailed("a nervous dog unsure whether to come closer", 4, seed=11)
+    assert_four(prop.omegas)
+    assert prop.reasoning.startswith("step by step")
+    (req,) = chat_server.requests
+    assert req["path"] == "/v1/chat/completions" and req["auth"] == "Bearer sk-test"
+    body = req["body"]
+    assert (body["model"], body["temperature"], body["seed"]) == ("test-model", 0.3, 11)
+    system, user = body["messages"][0]["content"], body["messages"][1]["content"]
+    assert "-0.5" in system and "nose up" in system and "pace" in system  # meaning and range
+    assert "Examples of descriptions" in user and "exactly 4" in user
+    assert "cover its plausible interpretations" in user and "step by step" in user
+    # in-context examples come from the library, the most similar ones
+    assert "a shy dog keeping its distance" in user
+    for task in ("\"a happy dog\" ->", "\"a scared dog\" ->"):
+        assert task not in user
+
+
+@pytest.mark.parametrize("content", [
+    "Let me think. A nervous dog hesitates.\n\n" + VALID + "\n",
+    "Reasoning: it backs off.\n```json\n" + VALID + "\n```\nHope this helps!",
+    "```\n" + VALID + "\n```",
+])
+def test_json_in_prose_or_a_code_fence(chat_server, tmp_path, content):
+    chat_server.queue(Reply(content))
+    assert_four(make(chat_server, tmp_path).propose("a nervous dog", 4))
+    assert len(chat_server.requests) == 1
+
+
+def test_json_without_reasoning_field_takes_the_prose(chat_server, tmp_path):
+    body = json.dumps({"candidates": [{"velocity": v, "pitch": p, "gait": g} for v, p, g in FOUR]})
+    chat_server.queue(Reply("It would back away, head low.\n" + body))
+    prop = make(chat_server, tmp_path).propose_detailed("a nervous dog", 4)
+    assert prop.reasoning == "It would back away, head low."
+
+
+@pytest.mark.parametrize("bad,error", [
+    ('{"reasoning": "x", "candidates": [{"velocity": 0.1, "pitch": 0, "gait": "trot",}]}',
+     "not valid JSON"),
+    (candidates_json([(0.8, 0.0, "trot"), *FOUR[1:]]), "velocity 0.8 is outside"),
+    (candidates_json([(0.1, -0.45, "trot"), *FOUR[1:]]), "pitch -0.45 is outside"),
+    (candidates_json(FOUR[:2]), "expected 4 candidates, got 2"),
+    (candidates_json([FOUR[0], FOUR[0], *FOUR[2:]]), "repeats candidate 1"),
+    (candidates_json([(0.1, 0.0, "gallop"), *FOUR[1:]]), "gait must be one of"),
+    ('{"candidates": [' + ', '.join(['{"velocity": "fast", "pitch": 0, "gait": "trot"}'] * 4)
+     + ']}', "must be a number"),
+    ('{"candidates": [{"velocity": NaN, "pitch": 0, "gait": "trot"}]}', "not valid JSON"),
+    ('{"answer": 1}', 'no "candidates" field'),
+    ("I think it should trot backwards slowly.", "no JSON object"),
+])
+def test_invalid_answer_is_reasked_with_the_error(chat_server, tmp_path, bad, error):
+    chat_server.queue(Reply(bad), Reply(VALID))
+    assert_four(make(chat_server, tmp_path).propose("a nervous dog", 4))
+    second = chat_server.requests[1]["body"]["messages"]
+    assert second[-2] == {"role": "assistant", "content": bad}
+    assert error in second[-1]["content"]
+
+
+@pytest.mark.parametrize("bad,error", [
+    ("not json at all {", "no JSON object"),
+    (candidates_json([(0.8, 0.0, "trot"), *FOUR[1:]]), "outside"),
+    (candidates_json(FOUR[:3]), "expected 4 candidates, got 3"),
+])
+def test_invalid_every_time_ends_in_one_clear_error(chat_server, tmp_path, bad, error):
+    chat_server.queue(*[Reply(bad)] * 3)
+    with pytest.raises(LLMResponseError) as exc:
+        make(chat_server, tmp_path, max_retries=2).propose("a nervous dog", 4)
+    msg = str(exc.value)
+    assert "\n" not in msg and error in msg and "3 tries" in msg
+    assert len(chat_server.requests) == 3
+
+
+def test_slow_answer_past_the_timeout(chat_server, tmp_path):
+    chat_server.queue(Reply(VALID, delay=1.0), Reply(VALID, delay=1.0))
+    with pytest.raises(LLMTimeoutError, match=r"within 0.3 s \(2 tries\)"):
+        make(chat_server, tmp_path, timeout_s=0.3, max_retries=1).propose("a dog", 4)
+
+
+def test_slow_once_then_fast_succeeds(chat_server, tmp_path):
+    chat_server.queue(Reply(VALID, delay=1.0), Reply(VALID))
+    assert_four(make(chat_server, tmp_path, timeout_s=0.3, max_retries=1).propose("a dog", 4))
+
+
+def test_http_500_then_success(chat_server, tmp_path):
+    chat_server.queue(Reply(status=500, content="overloaded"), Reply(VALID))
+    gen = make(chat_server, tmp_path)
+    assert_four(gen.propose("a dog", 4))
+    assert gen.client.requests_sent == 2
+
+
+def test_http_500_every_time(chat_server, tmp_path):
+    chat_server.queue(*[Reply(status=503)] * 3)
+    with pytest.raises(LLMError, match=r"kept failing \(HTTP 503, 3 tries\)"):
+        make(chat_server, tmp_path).propose("a dog", 4)
+
+
+def test_401_fails_at_once_with_a_clear_error(chat_server, tmp_path, monkeypatch):
+    monkeypatch.delenv("GAITPREF_TEST_KEY", raising=False)
+    chat_server.queue(Reply(status=401, content="Invalid API key"), Reply(VALID))
+    with pytest.raises(LLMAuthError, match=r"rejected the API key \(HTTP 401\); "
+                                           r"\$GAITPREF_TEST_KEY is not set"):
+        make(chat_server, tmp_path).propose("a dog", 4)
+    assert len(chat_server.requests) == 1
+
+
+def test_refusals(chat_server, tmp_path):
+    chat_server.queue(Reply(None, refusal="I can't help with that."), Reply(VALID))
+    assert_four(make(chat_server, tmp_path).propose("a dog", 4))
+    chat_server.queue(*[Reply("I'm sorry, but I can't assist with robot control.")] * 2)
+    with pytest.raises(LLMRefusalError, match="declined"):
+        make(chat_server, tmp_path, max_retries=1).propose("a dog", 4)
+
+
+def test_connection_refused(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    config = LanguageConfig(backend="openai", base_url=f"http://127.0.0.1:{port}/v1",
+                            cache=False, max_retries=1, examples="fixed")
+    gen = LLMGenerator(config, client=ChatClient(config, backoff_s=0.01))
+    with pytest.raises(LLMConnectionError, match=r"cannot reach .* \(2 tries\)"):
+        gen.propose("a dog", 4)
+
+
+def test_record_and_replay(chat_server, tmp_path, monkeypatch):
+    chat_server.queue(Reply("oops"), Reply(VALID))
+    first = make(chat_server, tmp_path, cache=True).propose("a sleepy dog", 4, seed=3)
+    assert len(chat_server.requests) == 2
+    replay = make(chat_server, tmp_path, cache=True)
+    assert replay.propose("a sleepy dog", 4, seed=3) == first  # the invalid turn replays too
+    assert len(chat_server.requests) == 2 and replay.client.requests_sent == 0
+    # a different seed is a different request
+    chat_server.queue(Reply(VALID))
+    make(chat_server, tmp_path, cache=True).propose("a sleepy dog", 4, seed=4)
+    assert len(chat_server.requests) == 3
+    # GAITPREF_LLM_CACHE=off: neither replayed nor recorded
+    monkeypatch.setenv("GAITPREF_LLM_CACHE", "off")
+    chat_server.queue(Reply(VALID))
+    config = LanguageConfig(backend="openai", base_url=chat_server.base_url, model="test-model",
+                            api_key_env="GAITPREF_TEST_KEY", examples="fixed", cache=True)
+    gen = LLMGenerator(config, client=ChatClient(config, backoff_s=0.01))
+    assert gen.client.store is None
+    gen.propose("a sleepy dog", 4, seed=3)
+    assert len(chat_server.requests) == 4
+
+
+def test_best_guess_revise_and_rank(chat_server, tmp_path):
+    gen = make(chat_server, tmp_path)
+    chat_server.queue(Reply(candidates_json([(0.3, 0.15, "bound")])))
+    assert gen.best_guess("a joyful dog") == Omega.make(0.3, 0.15, "bound")
+    chat_server.queue(Reply(candidates_json([(0.45, 0.15, "bound")])))
+    assert gen.revise("a joyful dog", Omega.make(0.3, 0.15, "bound"), "faster") \
+        == Omega.make(0.45, 0.15, "bound")
+    revise_prompt = chat_server.requests[-1]["body"]["messages"][1]["content"]
+    assert '"faster"' in revise_prompt and '"velocity": 0.3' in revise_prompt
+
+    summaries = [{"omega": Omega.make(v, 0.0, "trot").to_list(), "mean_velocity": v,
+                  "mean_pitch": 0.0, "fell": False, "return": 1.0,
+                  "gait_match": {"trot": 0.9, "pace": 0.5, "bound": 0.4}} for v in (0.1, 0.4, -0.2)]
+    chat_server.queue(Reply('{"reasoning": "x", "ranking": [0, 1]}'),
+                      Reply('Thinking...\n{"reasoning": "fastest first", "ranking": [1, 0, 2]}'))
+    assert gen.rank("a joyful dog", summaries) == [1, 0, 2]
+    rank_req = chat_server.requests[-1]["body"]["messages"]
+    assert '"mean_velocity": 0.4' in rank_req[1]["content"]
+    assert "each id 0..2 exactly once" in rank_req[-1]["content"]
+
+
+def test_model_output_is_never_executed(chat_server, tmp_path):
+    evil = ('{"reasoning": "__import__(\'os\').system(\'touch PWNED\')", "candidates": ['
+            '{"velocity": "__import__(\'os\').getpid()", "pitch": 0, "gait": "trot"}]}')
+    chat_server.queue(*[Reply(evil)] * 2)
+    with pytest.raises(LLMResponseError, match="must be a number"):
+        make(chat_server, tmp_path, max_retries=1).propose("a dog", 1)
+    assert not (tmp_path / "PWNED").exists()

@@ -1,0 +1,168 @@
+"""The offline prior: real MiniLM embeddings (ONNX), no network, informative candidates."""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+
+from gaitpref.language.library import EVALUATION_TASKS, load_library
+from gaitpref.task.omega import Omega
+
+SENTENCES = [
+    "a happy dog greeting its owner",
+    "a nervous dog unsure whether to come closer",
+    "a dog sneaking up on a cat",
+    "walk backwards slowly with the head held high, then stop and look around. " * 12,  # > 256 tokens
+    "x",
+]
+
+
+class _Counting:
+    """Wraps an embedder and counts encoded texts (to see what the cache saves)."""
+
+    def __init__(self, inner):
+        self.inner, self.kind, self.texts = inner, inner.kind, 0
+
+    @property
+    def model_id(self):
+        return self.inner.model_id
+
+    def encode(self, texts):
+        self.texts += len(texts)
+        return self.inner.encode(texts)
+
+
+@pytest.fixture
+def no_network(monkeypatch):
+    """Any attempt to open a network connection fails the test."""
+    attempts = []
+
+    def refuse(*args, **kwargs):
+        attempts.append(args)
+        raise AssertionError(f"network access attempted: {args!r}")
+
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket.socket, "connect_ex", refuse)
+    monkeypatch.setattr(socket, "create_connection", refuse)
+    monkeypatch.setattr(socket, "getaddrinfo", refuse)
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    return attempts
+
+
+def test_onnx_matches_sentence_transformers(embedder, no_network):
+    from gaitpref.language.embedder import SentenceTransformerEmbedder
+
+    ours = embedder.encode(SENTENCES)
+    ref = SentenceTransformerEmbedder().encode(SENTENCES)
+    assert ours.shape == ref.shape == (len(SENTENCES), 384)
+    assert np.allclose(np.linalg.norm(ours, axis=1), 1.0, atol=1e-5)
+    assert np.max(np.abs(ours - ref)) < 1e-5
+    assert not no_network
+
+
+def test_offline_prior_opens_no_socket(session_cache, no_network):
+    from gaitpref.language.embedder import OnnxEmbedder
+    from gaitpref.language.offline import OfflinePrior
+
+    # A fresh embedder and library: the model and embeddings load inside the guard.
+    gen = OfflinePrior(library=load_library(), embedder=OnnxEmbedder(root=session_cache / "models"))
+    omegas = gen.propose("a dog trotting proudly in a parade", 4, seed=0)
+    assert len(set(omegas)) == 4
+    gen.best_guess("a sleepy dog")
+    assert not no_network
+
+
+@pytest.mark.parametrize("description", [*EVALUATION_TASKS, "a dog sneaking up on a cat",
+                                         "a robot that is late for a meeting", "zzz"])
+@pytest.mark.parametrize("n", [1, 3, 4, 8])
+def test_candidates_valid_distinct_and_cover_gaits(prior, description, n):
+    props = prior.propose_detailed(description, n, seed=7)
+    omegas = props.omegas
+    assert len(omegas) == n and len(set(omegas)) == n
+    for o in omegas:
+        assert isinstance(o, Omega) and o.is_deployed()
+        Omega.from_sequence(o.to_list())  # in bounds
+    near_gaits = {nb.behaviour.gait for nb in prior.neighbours(description, max(8, 2 * n))}
+    if n >= 3 and len(near_gaits) > 1:
+        assert len({o.gait for o in omegas}) >= 2
+    assert omegas[0] == prior.best_guess(description)
+    assert all(c.rationale and c.source for c in props.candidates)
+
+
+def test_candidates_are_seeded_and_spread(prior):
+    a = prior.propose("a frightened puppy", 6, seed=1)
+    assert a == prior.propose("a frightened puppy", 6, seed=1)
+    assert a != prior.propose("a frightened puppy", 6, seed=2)
+    v = np.array([o.velocity for o in a])
+    p = np.array([o.pitch for o in a])
+    assert v.std() > 0.03 and p.std() > 0.02  # a ranking among near-identical ones says little
+
+
+def _tags(prior, text, k=3):
+    return [set(nb.behaviour.tags) for nb in prior.neighbours(text, k)]
+
+
+def test_nearest_neighbours_are_sensible(prior):
+    assert all(t & {"fear", "caution"} for t in _tags(prior, "a nervous dog unsure whether to come closer"))
+    assert any("stealth" in t for t in _tags(prior, "a dog sneaking up on a cat"))
+    assert all(t & {"joy", "excitement"} for t in _tags(prior, "a joyful puppy", 2))
+    assert "anger" in _tags(prior, "a furious dog", 1)[0]
+    assert all("sadness" in t for t in _tags(prior, "a depressed dog", 2))
+
+
+def test_best_guesses_point_the_right_way(prior):
+    happy = prior.best_guess("a happy dog")
+    sad = prior.best_guess("a sad dog")
+    scared = prior.best_guess("a scared dog")
+    angry = prior.best_guess("an angry dog")
+    excited = prior.best_guess("an excited dog")
+    assert happy.velocity > 0.1 and happy.pitch > 0.05
+    assert sad.pitch < -0.1 and abs(sad.velocity) < 0.2
+    assert scared.velocity < -0.1
+    assert angry.velocity > 0.1 and angry.pitch < -0.05
+    assert excited.velocity > 0.1 and excited.gait == "bound"
+    assert prior.best_guess("a dog running as fast as it can").velocity >= 0.4
+
+
+def test_revise_follows_words_and_falls_back_to_the_library(prior):
+    cur = Omega.make(0.1, 0.0, "trot")
+    assert prior.revise("a calm dog", cur, "faster, and lift the head").velocity > 0.1
+    assert prior.revise("a calm dog", cur, "faster, and lift the head").pitch > 0.0
+    assert prior.revise("a calm dog", cur, "bound instead").gait == "bound"
+    moved = prior.revise("a calm dog", cur, "more like a terrified dog fleeing")
+    assert moved.velocity < cur.velocity  # toward the fleeing entries
+
+
+def test_offline_rank_uses_the_measured_behaviour(prior):
+    def summary(v, p, gait):
+        match = {"trot": 0.5, "pace": 0.5, "bound": 0.5, gait: 0.9}
+        return {"omega": Omega.make(v, p, gait).to_list(), "mean_velocity": v, "mean_pitch": p,
+                "gait_match": match, "fell": False, "return": 0.0}
+
+    rollouts = [summary(0.4, 0.2, "bound"), summary(-0.3, -0.15, "trot"),
+                summary(0.0, -0.3, "pace")]
+    assert prior.rank("a scared dog", rollouts)[0] == 1
+    assert prior.rank("a joyful dog bouncing around", rollouts)[0] == 0
+
+
+def test_library_embeddings_are_cached_on_disk(cache_dir, embedder):
+    from gaitpref.language.library import parse_library, default_library_bytes
+    from gaitpref.language.offline import OfflinePrior
+
+    first = _Counting(embedder)
+    OfflinePrior(library=parse_library(default_library_bytes()), embedder=first).best_guess("a dog")
+    lib_size = len(load_library())
+    assert first.texts == lib_size + 1
+    assert list((cache_dir / "embeddings").glob("library-*.npy"))
+    second = _Counting(embedder)
+    OfflinePrior(library=parse_library(default_library_bytes()), embedder=second).best_guess("a dog")
+    assert second.texts == 1  # only the query
+
+
+def test_prepare_warms_the_caches(cache_dir):
+    from gaitpref.language.prepare import prepare
+
+    assert "embedding model ready" in prepare()
+    assert list((cache_dir / "embeddings").glob("library-*.npy"))
