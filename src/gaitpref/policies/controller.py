@@ -51,6 +51,12 @@ class ControllerConfig:
     # body was carried at about half the commanded speed
     drive_force: float = 10.0  # N per m/s of command
     speed_force_gain: float = 20.0  # N per m/s of speed error
+    # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
+    # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
+    sway: tuple[float, float, float] = (0.0, 0.6, 0.6)
+    sway_lead: float = 0.25  # cycles of anticipation: the body needs time to get there
+    # the lagging swing foot lands short: pull its target forward mid-swing
+    swing_overshoot: float = 0.0
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
 
 
@@ -105,9 +111,14 @@ class GaitController:
         placement = cfg.speed_feedback * (v_meas - v_cmd)[:, None]
         smooth = 0.5 - 0.5 * np.cos(np.pi * swing_progress)
         x_stance = stride / 2 - stride * stance_progress
-        x_swing = -stride / 2 + (stride + placement) * smooth
+        x_swing = (-stride / 2 + (stride + placement) * smooth
+                   + cfg.swing_overshoot * stride * np.sin(np.pi * swing_progress))
         x = np.where(in_stance, x_stance, x_swing) + cfg.foot_offset_x
         y = np.broadcast_to(cfg.lateral_feedback * v_lat[:, None] + robot.SIDE * cfg.stance_width, (n, 4))
+        support = self._support_centroid(phase + cfg.sway_lead, gait, stance_ratio)  # (N, 2)
+        sway = np.array(cfg.sway)[gait][:, None] * np.clip(t / cfg.ramp_s, 0, 1)[:, None]
+        x = x - sway * support[:, 0:1]
+        y = y - sway * support[:, 1:2]
 
         lift = np.array(cfg.lift)[gait][:, None] * np.clip(t / (0.5 * cfg.ramp_s), 0, 1)[:, None]
         crouch = cfg.crouch_at_max_pitch * np.abs(pitch_cmd) / 0.3
@@ -133,6 +144,16 @@ class GaitController:
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
         offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
         return joints + offsets.reshape(n, 12)
+
+    @staticmethod
+    def _support_centroid(phase: np.ndarray, gait: np.ndarray, stance_ratio: np.ndarray) -> np.ndarray:
+        """Where (x, y, relative to the body centre) the feet on the ground will be, weighting
+        each leg smoothly by how deep into its stance it is."""
+        leg_phase = np.mod(phase[:, None] + _OFFSETS[gait], 1.0)
+        centred = np.mod(leg_phase - stance_ratio[:, None] / 2 + 0.5, 1.0) - 0.5  # 0 mid-stance
+        weight = 0.5 + 0.5 * np.cos(2 * np.pi * centred)
+        weight = weight / weight.sum(axis=1, keepdims=True)
+        return weight @ robot.HIP_POSITIONS[:, :2]
 
     @staticmethod
     def _attitude(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
