@@ -95,9 +95,9 @@ def export_onnx(out_path: Path) -> Path:
 
     names = ["input_ids", "attention_mask", "token_type_ids"]
     ids = torch.ones(1, 8, dtype=torch.long)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
     try:
+        out_path.parent.mkdir(parents=True, exist_ok=True)
         with warnings.catch_warnings(), torch.no_grad():
             warnings.simplefilter("ignore")
             torch.onnx.export(
@@ -109,6 +109,9 @@ def export_onnx(out_path: Path) -> Path:
         os.replace(tmp, out_path)
     except EmbedderError:
         raise
+    except OSError as exc:
+        raise EmbedderError(f"cannot write the ONNX model to {out_path.parent}: {exc}; "
+                            "set GAITPREF_CACHE_DIR to a writable directory") from None
     except Exception as exc:  # the exporter raises many kinds; report one line
         raise EmbedderError(f"ONNX export of the embedding model failed: {exc}") from None
     finally:
