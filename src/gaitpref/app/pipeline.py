@@ -89,9 +89,15 @@ class Pipeline:
         self.generator(self.default_backend)
         from gaitpref.rollout import RolloutSpec, rollout_batch
 
-        with self._compute:
-            rollout_batch([Omega.make(0.1, 0.0, "trot")], RolloutSpec(seconds=0.2, policy=self.policy_name),
-                          policy=self._get_policy())
+        from gaitpref.preference.learner import LearnConfig, learn
+        from gaitpref.preference.ranking import Ranking
+
+        with self._compute:  # a tiny rollout and fit: the first real ones then run warm
+            records = rollout_batch([Omega.make(0.1, 0.0, "trot"), Omega.make(-0.1, 0.1, "pace")],
+                                    RolloutSpec(seconds=1.5, policy=self.policy_name),
+                                    policy=self._get_policy())
+            learn(records, Ranking(((0,), (1,))), LearnConfig())
+            poses_from_qpos(records[0]["qpos"][:5], float(records[0]["dt"]))
         if self.videos:
             self.videos.start()
 
