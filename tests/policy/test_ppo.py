@@ -74,3 +74,25 @@ def test_toml_config(tmp_path):
 
     shipped = resources.files("gaitpref.train").joinpath("residual.toml")
     TrainConfig.from_toml(str(shipped)).validate()
+
+
+def test_resume_with_other_network_sizes_is_a_config_error(trained_checkpoint, tiny_config, tmp_path):
+    from gaitpref.train.config import PolicySettings
+
+    other = tiny_config.replace(policy=PolicySettings(actor_hidden=(16,), critic_hidden=(16,)))
+    with pytest.raises(ConfigError, match="does not fit"):
+        Trainer(other, tmp_path, resume=trained_checkpoint / "latest.pt")
+
+
+def test_velocity_bonus_changes_the_reward(tiny_config):
+    from gaitpref.train.config import EnvSettings
+    from gaitpref.train.env import PupperRslEnv
+
+    rewards = []
+    for bonus in (0.0, 1.0):
+        env = PupperRslEnv(tiny_config.replace(env=EnvSettings(velocity_bonus=bonus)))
+        try:
+            rewards.append(env.step(torch.zeros(8, 12))[1])
+        finally:
+            env.close()
+    assert torch.all(rewards[1] >= rewards[0]) and torch.any(rewards[1] > rewards[0])

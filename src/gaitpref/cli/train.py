@@ -15,7 +15,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, help="total env steps (robots x control steps)")
     parser.add_argument("--envs", type=int, help="parallel robots")
     parser.add_argument("--out", type=Path, help="run directory (default runs/train; the resumed one)")
-    parser.add_argument("--resume", type=Path, help="continue the run in this directory (or checkpoint)")
+    parser.add_argument("--resume", type=Path, help="continue the run in this directory (or checkpoint); "
+                                                    "with --config, continue its weights under that config")
     parser.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")
     parser.add_argument("--seed", type=int)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -31,9 +32,8 @@ def run(args: argparse.Namespace) -> int:
     if args.resume is not None:
         from gaitpref.train.runner import saved_config
 
-        config = saved_config(args.resume)
-        if args.config is not None:
-            raise ConfigError("--resume keeps the run's config; do not pass --config")
+        # the run's own config, or (fine-tuning) a new one with the same network sizes
+        config = TrainConfig.from_toml(args.config) if args.config else saved_config(args.resume)
     else:
         config = TrainConfig.from_toml(args.config) if args.config else TrainConfig()
     changes = {}

@@ -80,7 +80,11 @@ class Trainer:
                 last.weight.mul_(config.policy.last_layer_gain)
                 last.bias.zero_()
         else:
-            self.alg.load(payload["train"]["alg"], None, strict=True)
+            try:
+                self.alg.load(payload["train"]["alg"], None, strict=True)
+            except (RuntimeError, ValueError, KeyError) as exc:
+                raise ConfigError(f"checkpoint {str(resume)!r} does not fit this config's networks: "
+                                  f"{str(exc).splitlines()[0]}") from None
             self.iteration = int(payload["train"]["iteration"])
             self.steps = int(payload["train"]["steps"])
             self.wall_s = float(payload["train"]["wall_s"])
