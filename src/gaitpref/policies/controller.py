@@ -29,11 +29,11 @@ _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    height: float = 0.135  # nominal foot depth below the hips
+    height: float = 0.125  # nominal foot depth below the hips
     crouch_at_max_pitch: float = 0.02  # lower the body a little at |pitch| = 0.3
     lift: tuple[float, float, float] = (0.035, 0.035, 0.03)  # swing height per gait
     ramp_s: float = 0.5  # ramp speed, pitch and lift in over this long after a reset
-    speed_integral_gain: float = 1.5
+    speed_integral_gain: float = 3.0
     speed_integral_limit: float = 0.15
     speed_feedback: float = 0.15  # foot placement per m/s of speed error
     lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
@@ -56,7 +56,10 @@ class ControllerConfig:
     sway: tuple[float, float, float] = (0.0, 0.6, 0.6)
     sway_lead: float = 0.25  # cycles of anticipation: the body needs time to get there
     # the lagging swing foot lands short: pull its target forward mid-swing
-    swing_overshoot: float = 0.0
+    swing_overshoot: float = 0.5
+    # shorter stances at speed leave the soft servos more time to swing the leg through;
+    # the contact pattern shifts a little (agreement costs about the same fraction)
+    duty_drop_at_max_speed: float = 0.1
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
 
 
@@ -98,7 +101,8 @@ class GaitController:
                                 -0.15, 0.15)
 
         # phase of each leg in the commanded gait
-        cycle, stance_ratio = _CYCLE[gait], _STANCE[gait]
+        cycle = _CYCLE[gait]
+        stance_ratio = _STANCE[gait] - cfg.duty_drop_at_max_speed * np.abs(v_cmd) / 0.5
         phase = np.mod((t + cfg.lead_s) / cycle, 1.0)
         leg_phase = np.mod(phase[:, None] + _OFFSETS[gait], 1.0)  # (N, 4)
         in_stance = leg_phase < stance_ratio[:, None]
