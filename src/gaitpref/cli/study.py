@@ -1,0 +1,58 @@
+"""`gaitpref study`: the paper's simulation study (methods x tasks x n x seeds)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from gaitpref.errors import ConfigError
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--tasks", type=Path, default=None, help="tasks TOML (default: the paper's five)")
+    parser.add_argument("--methods", default="lgpl,pl,l2r,lpl,top1")
+    parser.add_argument("--n", type=_int_list, default=(4, 8, 12), help="ranked trajectories, e.g. 4,8,12")
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--backend", default="offline", choices=["offline", "openai"])
+    parser.add_argument("--noise", type=float, default=0.0, help="oracle mistake rate (pairwise orders flipped)")
+    parser.add_argument("--rationality", type=float, default=None,
+                        help="Bradley-Terry oracle with this rationality instead of a perfect one")
+    parser.add_argument("--seconds", type=float, default=10.0, help="rollout length")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    from gaitpref.study.report import headline, plot_mse, summary_markdown
+    from gaitpref.study.runner import StudyConfig, run_study
+    from gaitpref.study.tasks import load_tasks
+
+    tasks = load_tasks(args.tasks)  # validated before any work starts
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if not 0.5 <= args.seconds <= 60:
+        raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
+    config = StudyConfig(methods=methods, n_values=tuple(args.n), seeds=args.seeds,
+                         backend=args.backend, noise=args.noise, rationality=args.rationality,
+                         seconds=args.seconds, jobs=args.jobs)
+    start = time.perf_counter()
+    rows = run_study(tasks, config, args.out, progress=not args.no_progress)
+    elapsed = time.perf_counter() - start
+    wanted = {(t.name, m, n, s) for t in tasks for m in methods for n in config.n_values for s in range(config.seeds)}
+    rows = [r for r in rows if (r["task"], r["method"], int(r["n"]), int(r["seed"])) in wanted]
+    names = [t.name for t in tasks]
+    title = f"gaitpref simulation study ({config.backend} backend, oracle noise {config.noise})"
+    (args.out / "summary.md").write_text(summary_markdown(rows, methods, config.n_values, names, title))
+    plot_mse(rows, methods, config.n_values, names, args.out / "mse.png")
+    print(f"study: {len(rows)} cells in {elapsed:.0f} s -> {args.out}/results.csv, summary.md, mse.png")
+    h = headline(rows, n=4)
+    print(" ".join(f"{m}_mse_n4={h[m]:.4f}" for m in ("lgpl", "pl", "l2r") if m in h))
+    return 0

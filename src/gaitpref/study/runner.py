@@ -1,0 +1,170 @@
+"""The simulation study: methods x tasks x numbers of ranked trajectories x seeds.
+
+The unit of work is a group (task, n, seed): its language candidates are rolled out once and
+shared by lgpl, lpl and top1, its random candidates by pl; l2r needs no ranking. Each group
+returns one row per (method) cell. Rows are appended to results.csv as they arrive, so an
+interrupted study resumes without redoing finished cells.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gaitpref.errors import ConfigError
+from gaitpref.study.metrics import normalised_regret, omega_metrics
+from gaitpref.study.tasks import StudyTask
+
+METHODS = ("lgpl", "pl", "l2r", "lpl", "top1")
+ROW_FIELDS = ("task", "method", "n", "seed", "omega_raw", "omega_deployed", "mse_raw",
+              "mse_deployed", "mse_vel_pitch", "gait_correct", "vel_error", "pitch_error",
+              "regret", "train_accuracy")
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    methods: tuple[str, ...] = METHODS
+    n_values: tuple[int, ...] = (4, 8, 12)
+    seeds: int = 5
+    backend: str = "offline"
+    noise: float = 0.0  # oracle mistake rate: fraction of pairwise orders flipped
+    rationality: float | None = None  # Bradley-Terry oracle instead, with this coefficient
+    seconds: float = 10.0
+    k: int = 50
+    jobs: int = 1
+    language: dict = field(default_factory=dict)  # LanguageConfig overrides for the backend
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ConfigError(f"unknown methods {', '.join(unknown)}; expected some of {', '.join(METHODS)}")
+        if not self.methods:
+            raise ConfigError("no methods given")
+        bad_n = [n for n in self.n_values if not 2 <= n <= 12]
+        if bad_n or not self.n_values:
+            raise ConfigError(f"--n values must be between 2 and 12, got {list(self.n_values)}")
+        if self.seeds < 1:
+            raise ConfigError("--seeds must be at least 1")
+        if not 0.0 <= self.noise < 0.5:
+            raise ConfigError(f"--noise is a mistake rate in [0, 0.5), got {self.noise}")
+        if self.jobs < 1:
+            raise ConfigError("--jobs must be at least 1")
+
+
+def cell_key(row: dict) -> tuple[str, str, int, int]:
+    return (str(row["task"]), str(row["method"]), int(row["n"]), int(row["seed"]))
+
+
+def read_results(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("regret") not in (None, "")]
+    return rows
+
+
+def planned_groups(tasks: list[StudyTask], config: StudyConfig, done: set) -> list[tuple]:
+    groups = []
+    for task in tasks:
+        for n in config.n_values:
+            for seed in range(config.seeds):
+                missing = tuple(m for m in config.methods if (task.name, m, n, seed) not in done)
+                if missing:
+                    groups.append((task, n, seed, missing))
+    return groups
+
+
+def run_study(tasks: list[StudyTask], config: StudyConfig, out_dir: Path,
+              progress: bool = True) -> list[dict]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results_path = out_dir / "results.csv"
+    rows = read_results(results_path)
+    done = {cell_key(r) for r in rows}
+    groups = planned_groups(tasks, config, done)
+    total_cells = sum(len(g[3]) for g in groups)
+    if groups:
+        _rewrite(results_path, rows)  # drop a torn last line from an interrupted run
+        bar = _progress(total_cells, progress)
+        with results_path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=ROW_FIELDS)
+            for new_rows in _execute(groups, config):
+                for row in new_rows:
+                    writer.writerow(row)
+                    rows.append({k: str(v) for k, v in row.items()})
+                f.flush()
+                os.fsync(f.fileno())
+                bar.update(len(new_rows))
+        bar.close()
+    return rows
+
+
+def _rewrite(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=ROW_FIELDS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: row.get(k, "") for k in ROW_FIELDS})
+    tmp.replace(path)
+
+
+def _execute(groups, config: StudyConfig):
+    if config.jobs == 1:
+        for group in groups:
+            yield run_group(*group, config=config)
+        return
+    threads = max(1, (os.cpu_count() or 2) // config.jobs)
+    with ProcessPoolExecutor(max_workers=config.jobs, initializer=_init_worker,
+                             initargs=(threads,)) as pool:
+        futures = [pool.submit(run_group, *group, config=config) for group in groups]
+        for future in as_completed(futures):
+            yield future.result()
+
+
+def _init_worker(threads: int) -> None:
+    import torch
+
+    torch.set_num_threads(threads)
+    os.environ["GAITPREF_SIM_THREADS"] = str(threads)
+
+
+class _NoBar:
+    def update(self, n):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="study cells", unit="cell", dynamic_ncols=True)
+
+
+# one group ------------------------------------------------------------------------------------
+def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...],
+              config: StudyConfig) -> list[dict]:
+    from gaitpref.study import methods as study_methods
+
+    return study_methods.run_group(task, n, seed, methods, config)
+
+
+def config_dict(config: StudyConfig) -> dict:
+    return asdict(config)
+
+
+def mean_over(rows: list[dict], key: str) -> float:
+    values = [float(r[key]) for r in rows]
+    return float(np.mean(values)) if values else float("nan")
+
+
+__all__ = ["METHODS", "StudyConfig", "run_study", "read_results", "omega_metrics",
+           "normalised_regret", "mean_over"]
