@@ -1,5 +1,5 @@
 """A server killed with SIGKILL loses no submitted ranking; restarted on the same data it
-serves the whole session again and goes on from where it was."""
+serves every session again and goes on from where it was."""
 
 from __future__ import annotations
 
@@ -16,28 +16,45 @@ def _rankings_in_db(db_path) -> int:
     conn = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=5)
     try:
         return conn.execute("SELECT COUNT(*) FROM rankings").fetchone()[0]
-    except sqlite3.OperationalError:
-        return 0
     finally:
         conn.close()
 
 
 def test_kill_between_ranking_and_refine_then_restart(tmp_path):
     data = tmp_path / "data"
+    db = data / "gaitpref.sqlite3"
     srv = Server(data).start()
     try:
         with srv.client() as c:
+            # session A: ranked and learned, not yet refined
             first = c.post("/api/sessions", json={"description": "a nervous dog", "n": 3}).json()
             sid = first["session_id"]
             ids = [x["id"] for x in first["candidates"]]
             order = [[ids[1]], [ids[0], ids[2]]]
             learned = c.post(f"/api/sessions/{sid}/ranking", json={"order": order}).json()
             before = c.get(f"/api/sessions/{sid}").json()
-            # a second session whose ranking is in flight when the server dies
+            # session B: its ranking is being learned when the server dies
             other = c.post("/api/sessions", json={"description": "a sleepy dog", "n": 3}).json()
-        srv.kill()
+        oid = other["session_id"]
+        other_ids = [x["id"] for x in other["candidates"]]
+        other_order = [[other_ids[2]], [other_ids[0]], [other_ids[1]]]
+        n_before = _rankings_in_db(db)
 
-        # restart on the same data: everything submitted is there
+        def post():
+            try:
+                httpx.post(f"{srv.url}/api/sessions/{oid}/ranking", json={"order": other_order},
+                           timeout=60)
+            except httpx.HTTPError:
+                pass  # the server dies under it
+
+        t = threading.Thread(target=post)
+        t.start()
+        deadline = time.monotonic() + 60
+        while _rankings_in_db(db) == n_before and time.monotonic() < deadline:
+            time.sleep(0.002)
+        srv.kill()  # SIGKILL the moment B's ranking is committed
+        t.join(timeout=60)
+
         srv = Server(data, port=srv.port).start()
         with srv.client() as c:
             after = c.get(f"/api/sessions/{sid}").json()
@@ -52,38 +69,14 @@ def test_kill_between_ranking_and_refine_then_restart(tmp_path):
             assert r.status_code == 200, r.text
             assert r.json()["round"] == 2
             assert r.json()["candidates"][0]["omega"] == learned["omega_deployed"]
-            assert c.get(f"/api/sessions/{other['session_id']}").json()["rounds"][0]["result"] is None
 
-        # kill while a ranking is being learned: the ranking was committed first
-        n_before = _rankings_in_db(data / "gaitpref.sqlite3")
-        other_ids = [x["id"] for x in other["candidates"]]
-        other_order = [[other_ids[2]], [other_ids[0]], [other_ids[1]]]
-
-        def post():
-            try:
-                httpx.post(f"{srv.url}/api/sessions/{other['session_id']}/ranking",
-                           json={"order": other_order}, timeout=60)
-            except httpx.HTTPError:
-                pass  # the server dies under it
-
-        t = threading.Thread(target=post)
-        t.start()
-        deadline = time.monotonic() + 60
-        while _rankings_in_db(data / "gaitpref.sqlite3") == n_before and time.monotonic() < deadline:
-            time.sleep(0.005)
-        srv.kill()
-        t.join(timeout=60)
-
-        srv = Server(data, port=srv.port).start()
-        with srv.client() as c:
-            h = c.get(f"/api/sessions/{other['session_id']}").json()
+            # B's ranking survived; Refine recovers the result the dead server did not finish
+            h = c.get(f"/api/sessions/{oid}").json()
             assert h["rounds"][0]["ranking"] == other_order
-            # the page's Refine recovers a result the dead server did not finish
-            r = c.post(f"/api/sessions/{other['session_id']}/refine")
+            r = c.post(f"/api/sessions/{oid}/refine")
             assert r.status_code == 200, r.text
-            h = c.get(f"/api/sessions/{other['session_id']}").json()
+            h = c.get(f"/api/sessions/{oid}").json()
             assert h["rounds"][0]["result"] is not None and len(h["rounds"]) == 2
-            # the first session is still whole
             assert c.get(f"/api/sessions/{sid}").json()["rounds"][0]["ranking"] == order
     finally:
         srv.stop()

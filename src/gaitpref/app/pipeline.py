@@ -87,6 +87,8 @@ class Pipeline:
         """Load the default generator (embedding model), the policy and MuJoCo once, so the
         first request is as fast as the rest."""
         self.generator(self.default_backend)
+        if self._embedder is not None:  # loads the sentence-embedding model now, not on request 1
+            self._embedder.encode(["warm up"])
         from gaitpref.rollout import RolloutSpec, rollout_batch
 
         from gaitpref.preference.learner import LearnConfig, learn

@@ -1,6 +1,6 @@
 // The page: describe -> rank (drag or keyboard, ties) -> learn -> refine / save. Uses only the
 // JSON API. The session id lives in the URL (#session=ID) so a reload restores it.
-import { play, loadModel, renderMode } from "/static/viewer.js";
+import { play, loadModel, renderMode, setPaused } from "/static/viewer.js";
 
 const $ = sel => document.querySelector(sel);
 const state = { session: null, round: 0, candidates: [], order: [], tie: new Set(), result: null, busy: false };
@@ -49,7 +49,7 @@ function setBusy(busy) {
 async function busyDo(fn) {
   if (state.busy) return;
   setBusy(true); showError("");
-  try { await fn(); } catch (e) { showError(e.message); } finally { progress(null); setBusy(false); }
+  try { await fn(); } catch (e) { showError(e.message); } finally { progress(null); setBusy(false); setPaused(false); }
 }
 
 const GAIT_WORDS = { trot: "trot", pace: "pace", bound: "bound" };
@@ -242,10 +242,11 @@ async function showResult(r) {
   status.dataset.state = "loading"; status.textContent = "Loading the learned behaviour…";
   await play($("#learned-canvas"), r.video_url, {
     onFrame: (f, n) => {
-      if (status.dataset.state !== "playing") { status.dataset.state = "playing"; }
       status.textContent = `Playing the learned behaviour (round ${r.round}), frame ${f + 1} / ${n}`;
     },
   });
+  status.dataset.state = "playing";
+  status.textContent = `Playing the learned behaviour (round ${r.round})`;
 }
 
 // ---- library -------------------------------------------------------------------------------------
@@ -283,7 +284,9 @@ async function propose(ev) {
   await busyDo(async () => {
     $("#learned").hidden = true; state.result = null;
     progress(`Proposing and simulating ${n} candidates`);
+    setPaused(true);
     const data = await api("POST", "/api/sessions", { description, n });
+    setPaused(false);
     await showRound(data, null);
     document.querySelector("#cards .card").focus();
   });
@@ -292,7 +295,9 @@ async function propose(ev) {
 async function learn() {
   await busyDo(async () => {
     progress("Learning from your ranking and simulating the result");
+    setPaused(true);
     const r = await api("POST", `/api/sessions/${state.session}/ranking`, { order: groups() });
+    setPaused(false);
     await showResult(r);
     $("#learned").scrollIntoView({ behavior: "smooth", block: "nearest" });
   });
@@ -301,7 +306,9 @@ async function learn() {
 async function refine() {
   await busyDo(async () => {
     progress("Simulating candidates around what was learned");
+    setPaused(true);
     const data = await api("POST", `/api/sessions/${state.session}/refine`);
+    setPaused(false);
     await showRound(data, null);
     $("#rank").scrollIntoView({ behavior: "smooth", block: "start" });
   });

@@ -54,10 +54,23 @@ function floorTexture() {
   return t;
 }
 
+function rendererName(renderer) {
+  try {
+    const gl = renderer.getContext(), ext = gl.getExtension("WEBGL_debug_renderer_info");
+    return String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+  } catch { return ""; }
+}
+
 class GLStage {
   constructor(model) {
     this.canvas = document.createElement("canvas");
     this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, antialias: true, alpha: false });
+    this.software = /swiftshader|llvmpipe|software/i.test(rendererName(this.renderer));
+    if (this.software) { // multisampling on the CPU costs more than it shows
+      this.renderer.dispose();
+      this.canvas = document.createElement("canvas");
+      this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, antialias: false, alpha: false });
+    }
     this.renderer.setPixelRatio(1);
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0xcfd8e3);
@@ -231,8 +244,13 @@ function fitCanvas(canvas) {
   return r.width > 0 && r.height > 0;
 }
 
+// While the local server simulates, the page stops drawing: both share the same CPU.
+let paused = false;
+export function setPaused(on) { paused = !!on; }
+
 function tick(now) {
   if (!views.size) { running = false; return; }
+  if (paused) { requestAnimationFrame(tick); return; }
   stagePromise.then(stage => {
     for (const view of views) {
       if (!view.canvas.isConnected) { views.delete(view); continue; }
