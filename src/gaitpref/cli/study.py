@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     (args.out / "summary.md").write_text(summary_markdown(rows, methods, config.n_values, names, title))
     plot_mse(rows, methods, config.n_values, names, args.out / "mse.png")
     print(f"study: {len(rows)} cells in {elapsed:.0f} s -> {args.out}/results.csv, summary.md, mse.png")
-    h = headline(rows, n=4)
-    print(" ".join(f"{m}_mse_n4={h[m]:.4f}" for m in ("lgpl", "pl", "l2r") if m in h))
+    n_head = 4 if 4 in config.n_values else min(config.n_values)
+    h = headline(rows, n=n_head)  # deployed-omega MSE, mean over tasks and seeds
+    print(" ".join(f"{m}_mse_n{n_head}={h[m]:.4f}" for m in ("lgpl", "pl", "l2r") if m in h))
     return 0

@@ -1,0 +1,65 @@
+import csv
+import subprocess
+import sys
+
+import pytest
+
+from gaitpref.errors import ConfigError
+from gaitpref.study.tasks import load_tasks
+
+CLI = [sys.executable, "-m", "gaitpref.cli.main"]
+
+
+def test_default_tasks_are_the_papers_five():
+    tasks = load_tasks()
+    assert [t.name for t in tasks] == ["happy", "sad", "scared", "angry", "excited"]
+    assert all(t.omega.is_deployed() for t in tasks)
+
+
+@pytest.mark.parametrize("entry,fragment", [
+    ('name = "a"\ndescription = "x"\nomega = [0, 0, 1, 0]', "task #2 ('a'): omega needs 5 numbers"),
+    ('name = "a"\ndescription = "x"\nomega = [0.9, 0, 1, 0, 0]', "velocity=0.9 is outside"),
+    ('name = "a"\nomega = [0, 0, 1, 0, 0]', "task #2 ('a') has no description"),
+    ('name = "ok"\ndescription = "x"\nomega = [0, 0, 1, 0, 0]', "duplicates the name 'ok'"),
+    ('description = "x"\nomega = [0, 0, 1, 0, 0]', "task #2 has no name"),
+])
+def test_bad_task_file_fails_naming_the_entry(tmp_path, entry, fragment):
+    path = tmp_path / "tasks.toml"
+    path.write_text('[[task]]\nname = "ok"\ndescription = "a dog"\nomega = [0, 0, 1, 0, 0]\n\n'
+                    f"[[task]]\n{entry}\n")
+    with pytest.raises(ConfigError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        load_tasks(path)
+    out = tmp_path / "out"
+    proc = subprocess.run(CLI + ["study", "--tasks", str(path), "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert not out.exists()  # failed before any work started
+
+
+def test_small_study_runs_resumes_and_summarises(tmp_path):
+    tasks = tmp_path / "tasks.toml"
+    tasks.write_text('[[task]]\nname = "calm"\ndescription = "a calm dog strolling"\n'
+                     'omega = [0.1, 0.0, 1.0, 0.0, 0.0]\n')
+    out = tmp_path / "study"
+    def args(seeds):
+        return CLI + ["study", "--tasks", str(tasks), "--methods", "lgpl,pl,l2r,lpl,top1", "--n", "4",
+                      "--seeds", str(seeds), "--seconds", "3", "--no-progress", "--out", str(out)]
+
+    proc = subprocess.run(args(1), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith("lgpl_mse_n4=") and " pl_mse_n4=" in last and " l2r_mse_n4=" in last
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert sorted(r["method"] for r in rows) == ["l2r", "lgpl", "lpl", "pl", "top1"]
+    for row in rows:
+        assert 0.0 <= float(row["mse_deployed"]) <= 1.0 and row["gait_correct"] in ("0.0", "1.0")
+    assert (out / "summary.md").read_text().count("| lgpl |") >= 4
+    assert (out / "mse.png").stat().st_size > 1000
+    # resume: a second run with one more seed redoes nothing already done
+    mtime_rows = len(rows)
+    proc = subprocess.run(args(2),
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows2 = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows2) == 2 * mtime_rows
+    assert rows2[:mtime_rows] == rows
