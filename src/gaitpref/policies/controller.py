@@ -29,6 +29,8 @@ _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 
 @dataclass(frozen=True)
 class ControllerConfig:
+    # height, the speed_* gains, drive_force, swing_overshoot and duty_drop_at_max_speed take
+    # a float (every gait) or a (trot, pace, bound) tuple: see _per_gait
     height: float = 0.125  # nominal foot depth below the hips
     crouch_at_max_pitch: float = 0.02  # lower the body a little at |pitch| = 0.3
     lift: tuple[float, float, float] = (0.035, 0.035, 0.03)  # swing height per gait
@@ -58,9 +60,16 @@ class ControllerConfig:
     # the lagging swing foot lands short: pull its target forward mid-swing
     swing_overshoot: float = 0.5
     # shorter stances at speed leave the soft servos more time to swing the leg through;
-    # the contact pattern shifts a little (agreement costs about the same fraction)
-    duty_drop_at_max_speed: float = 0.1
+    # the contact pattern shifts a little (agreement costs about the same fraction). Not for
+    # pace: there the shorter stance cut its speed (0.25 -> 0.13 m/s) rather than helping
+    duty_drop_at_max_speed: float | tuple[float, float, float] = (0.1, 0.0, 0.1)
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
+
+
+def _per_gait(value, gait: np.ndarray) -> np.ndarray:
+    """A config value for each robot: a float applies to every gait, a tuple is indexed by
+    gait (trot, pace, bound) -- the gaits load the legs differently."""
+    return np.asarray(value, dtype=np.float64)[gait] if np.ndim(value) else np.full(len(gait), float(value))
 
 
 class GaitController:
@@ -86,6 +95,10 @@ class GaitController:
         self._state(n, t < 1e-9)
         quat = observation["base_quat"]
         gait = np.argmax(omega[:, 2:5], axis=1)
+
+        def g(name: str) -> np.ndarray:
+            return _per_gait(getattr(cfg, name), gait)
+
         ramp = np.clip(t / cfg.ramp_s, 0.0, 1.0)
         v_cmd = omega[:, 0] * ramp
         pitch_cmd = omega[:, 1] * ramp
@@ -95,14 +108,14 @@ class GaitController:
         v_lat = kin.lateral_velocity(quat, observation["base_lin_vel"])
         pitch_meas = kin.pitch(quat)
         roll_meas = kin.roll(quat)
-        self._speed_i = np.clip(self._speed_i + cfg.speed_integral_gain * (v_cmd - v_meas) * dt * (ramp > 0.5),
-                                -cfg.speed_integral_limit, cfg.speed_integral_limit)
+        self._speed_i = np.clip(self._speed_i + g("speed_integral_gain") * (v_cmd - v_meas) * dt * (ramp > 0.5),
+                                -g("speed_integral_limit"), g("speed_integral_limit"))
         self._pitch_i = np.clip(self._pitch_i + cfg.pitch_integral_gain * (pitch_cmd - pitch_meas) * dt,
                                 -0.15, 0.15)
 
         # phase of each leg in the commanded gait
         cycle = _CYCLE[gait]
-        stance_ratio = _STANCE[gait] - cfg.duty_drop_at_max_speed * np.abs(v_cmd) / 0.5
+        stance_ratio = _STANCE[gait] - g("duty_drop_at_max_speed") * np.abs(v_cmd) / 0.5
         phase = np.mod((t + cfg.lead_s) / cycle, 1.0)
         leg_phase = np.mod(phase[:, None] + _OFFSETS[gait], 1.0)  # (N, 4)
         in_stance = leg_phase < stance_ratio[:, None]
@@ -112,11 +125,11 @@ class GaitController:
         # stride: the foot travels v * stance time backwards while on the ground
         v_eff = v_cmd + self._speed_i
         stride = (v_eff * cycle * stance_ratio)[:, None]
-        placement = cfg.speed_feedback * (v_meas - v_cmd)[:, None]
+        placement = (g("speed_feedback") * (v_meas - v_cmd))[:, None]
         smooth = 0.5 - 0.5 * np.cos(np.pi * swing_progress)
         x_stance = stride / 2 - stride * stance_progress
         x_swing = (-stride / 2 + (stride + placement) * smooth
-                   + cfg.swing_overshoot * stride * np.sin(np.pi * swing_progress))
+                   + g("swing_overshoot")[:, None] * stride * np.sin(np.pi * swing_progress))
         x = np.where(in_stance, x_stance, x_swing) + cfg.foot_offset_x
         y = np.broadcast_to(cfg.lateral_feedback * v_lat[:, None] + robot.SIDE * cfg.stance_width, (n, 4))
         support = self._support_centroid(phase + cfg.sway_lead, gait, stance_ratio)  # (N, 2)
@@ -127,7 +140,7 @@ class GaitController:
         lift = np.array(cfg.lift)[gait][:, None] * np.clip(t / (0.5 * cfg.ramp_s), 0, 1)[:, None]
         crouch = cfg.crouch_at_max_pitch * np.abs(pitch_cmd) / 0.3
         pitch_target = pitch_cmd + self._pitch_i  # the integral trims steady pitch bias
-        height = (cfg.height - crouch)[:, None] + _HIP_X * np.sin(pitch_target)[:, None]
+        height = (g("height") - crouch)[:, None] + _HIP_X * np.sin(pitch_target)[:, None]
         height = height + cfg.pitch_feedback * (pitch_target - pitch_meas)[:, None] * _FRONT
         height = height - cfg.roll_feedback * roll_meas[:, None] * robot.SIDE
         z = -height + np.where(in_stance, 0.0, lift * np.sin(np.pi * swing_progress))
@@ -143,7 +156,7 @@ class GaitController:
         force_world = np.zeros((n, 4, 3))
         force_world[..., 2] = np.where(in_stance, robot.MASS * 9.81 / n_stance, 0.0)
         # the ground pushing the feet forward pushes the body forward
-        push = cfg.drive_force * v_cmd + cfg.speed_force_gain * (v_cmd - v_meas)
+        push = g("drive_force") * v_cmd + g("speed_force_gain") * (v_cmd - v_meas)
         force_world[..., 0] = np.where(in_stance, push[:, None] / n_stance, 0.0)
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
         offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
