@@ -7,9 +7,21 @@ import pytest
 from app_server import Server
 
 
+STUDY_TOML = """
+[study]
+title = "Test study"
+n = 3
+tasks = ["a fearful dog", "a playful dog"]
+"""
+
+
 @pytest.fixture(scope="session")
 def server(tmp_path_factory):
-    srv = Server(tmp_path_factory.mktemp("gaitpref-app")).start()
+    # One server for all API, browser and study tests (each start costs ~10 s of torch and
+    # model loading): study mode only adds the /study routes to the same app.
+    data = tmp_path_factory.mktemp("gaitpref-app")
+    (data / "study.toml").write_text(STUDY_TOML)
+    srv = Server(data, extra=["--study", str(data / "study.toml")]).start()
     yield srv
     srv.stop()
 

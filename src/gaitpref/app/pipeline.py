@@ -153,16 +153,16 @@ class Pipeline:
             frac = 0.25 if u is None or not math.isfinite(u) else u / span[COMPONENTS.index(name)]
             return float(np.clip(frac, lo, hi) * span[COMPONENTS.index(name)])
 
-        sv, sp = spread("velocity", 0.06, 0.25), spread("pitch", 0.06, 0.25)
+        sv, sp = spread("velocity", 0.06, 0.15), spread("pitch", 0.06, 0.15)
         out: list[tuple[Omega, str]] = [(centre, "the learned behaviour")]
         attempts = 0
         while len(out) < n:
             attempts += 1
             gait = runner_up if (len(out) == n - 1 and n >= 3 and
                                  all(o.gait == centre.gait for o, _ in out)) else centre.gait
-            grow = 1.0 + attempts / 20
-            v = centre.velocity + rng.normal(0, sv * grow)
-            p = centre.pitch + rng.normal(0, sp * grow)
+            grow = min(1.5, 1.0 + attempts / 40)  # crowded: widen a little, never far
+            v = centre.velocity + sv * grow * float(np.clip(rng.normal(), -2, 2))
+            p = centre.pitch + sp * grow * float(np.clip(rng.normal(), -2, 2))
             cand = Omega.clipped([round(v, 3), round(p, 3), *one_hot(gait)])
             far = all(abs(cand.velocity - o.velocity) / span[0] + abs(cand.pitch - o.pitch) / span[1]
                       >= 0.04 or cand.gait != o.gait for o, _ in out)

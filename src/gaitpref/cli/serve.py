@@ -50,14 +50,27 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--port must be in [0, 65535], got {args.port}")
     if not 0.5 <= args.seconds <= 60:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
-    if args.study is not None and not args.study.is_file():
-        raise ConfigError(f"no study file {args.study}")
+    if args.study is not None:
+        if not args.study.is_file():
+            raise ConfigError(f"no study file {args.study}")
+        from gaitpref.app.study import load_study
+
+        load_study(args.study)  # a bad file fails now, before the models load
     os.environ.setdefault("MUJOCO_GL", "egl")
     data_dir = (args.data_dir or default_data_dir()).expanduser()
     try:
         data_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create the data directory {data_dir}: {exc}") from None
+
+    try:  # fail here with one line rather than inside the server's start-up
+        from gaitpref.policies.base import make_policy
+
+        make_policy(args.policy)
+    except ImportError as exc:
+        raise ConfigError(f"the {args.policy} policy is not available: {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"the {args.policy} policy cannot be loaded: {exc}") from None
 
     import uvicorn
 
@@ -66,13 +79,12 @@ def run(args: argparse.Namespace) -> int:
     settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
                         policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
                         study=args.study)
+    app = create_app(settings)
     if args.study is not None:
         from gaitpref.app.study import attach_study
 
-        app = create_app(settings)
         attach_study(app, args.study)
-    else:
-        app = create_app(settings)
+        print(f"gaitpref serve: user study from {args.study}; participants open /study", flush=True)
     print(f"gaitpref serve: data in {data_dir}, database {settings.db}", flush=True)
     config = uvicorn.Config(app, host=args.host, port=args.port, log_level=args.log_level,
                             access_log=False)
