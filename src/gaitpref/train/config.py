@@ -25,7 +25,8 @@ class EnvSettings:
     obs_noise: float = 0.0  # sd of Gaussian noise added to the actor's observation vector
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     residual_penalty: float = 0.05  # x sum of squared raw residual outputs
-    velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / 0.01): sharper velocity shaping
+    velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
+    velocity_bonus_sigma: float = 0.1  # m/s
     reward_scale: float = 0.1
 
 

@@ -7,7 +7,7 @@
 - actions are the network's raw outputs u; joint targets are the GaitController's plus
   `action_scale * clip(u)` for a residual policy, else the default pose plus that.
 - reward: the env's r_omega minus `residual_penalty * |u|^2` minus `fall_penalty` at a fall,
-  plus an optional sharper velocity term `velocity_bonus * exp(-(v - omega_v)^2 / 0.01)`,
+  plus an optional sharper velocity term `velocity_bonus * exp(-((v - omega_v) / sigma)^2)`,
   times `reward_scale`.
 - finished robots are reset at once, so the returned observation is the new episode's first
   one (rsl-rl's convention); `extras["time_outs"]` marks truncations for bootstrapping.
@@ -122,7 +122,7 @@ class PupperRslEnv(_RslVecEnv):
         total = rew - e.residual_penalty * np.sum(clipped ** 2, axis=1) - e.fall_penalty * terminated
         if e.velocity_bonus:
             v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
-            total = total + e.velocity_bonus * np.exp(-(v - self.omega[:, 0]) ** 2 / 0.01)
+            total = total + e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
         self.stats.add(obs, self.omega, self.env.steps, rew, terminated, truncated)
 
         done = terminated | truncated
