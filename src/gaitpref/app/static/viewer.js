@@ -217,7 +217,8 @@ function webglAvailable() {
 let stagePromise = null;
 function getStage() {
   if (!stagePromise) stagePromise = loadModel().then(model => {
-    if (webglAvailable()) {
+    // ?render=2d forces the fallback (to check it, or for very slow machines)
+    if (!/[?&]render=2d\b/.test(location.search) && webglAvailable()) {
       try { return new GLStage(model); } catch (e) { console.warn("WebGL failed, drawing in 2D", e); }
     }
     return new FlatStage(model);
