@@ -1,0 +1,71 @@
+"""`gaitpref bench learn`: time a full preference fit for n = 4, 8, 12 rollouts.
+
+Real rollouts (the gait controller, T = 500 steps = 10 s each) are generated once at the
+start and not timed; each timed fit goes from the records of the ranked rollouts to the
+learned omega (reward features, segment comparisons, optimisation, Laplace uncertainty).
+The last line is `learn_seconds_n12=<median>`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="gaitpref bench learn", description=__doc__.split("\n")[0])
+    parser.add_argument("--sizes", default="4,8,12", help="numbers of ranked rollouts")
+    parser.add_argument("--seconds", type=float, default=10.0, help="rollout length (10 s = 500 steps)")
+    parser.add_argument("--k", type=int, default=50, help="segment length")
+    parser.add_argument("--repeats", type=int, default=5, help="timed fits per size (median)")
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1: these tensors are too small to gain from more)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+
+    import numpy as np
+    import torch
+
+    from gaitpref.preference.learner import LearnConfig, learn
+    from gaitpref.preference.oracle import OracleUser
+    from gaitpref.preference.segments import SegmentSpec
+    from gaitpref.preference.synthetic import draw_candidates, draw_target
+    from gaitpref.rollout import RolloutSpec, rollout_batch
+
+    torch.set_num_threads(args.threads)
+    rng = np.random.default_rng(args.seed)
+    target = draw_target(rng)
+    n_max = max(sizes)
+    candidates = draw_candidates(target, n_max, rng)
+    t0 = time.perf_counter()
+    records = rollout_batch(candidates, RolloutSpec(seconds=args.seconds, seed=args.seed))
+    length = len(records[0]["time"])
+    print(f"rollouts: {n_max} x {length} steps in {time.perf_counter() - t0:.1f} s (not timed); "
+          f"omega*={target}; torch threads {torch.get_num_threads()}")
+    config = LearnConfig(segments=SegmentSpec(k=args.k))
+    last = None
+    for n in sizes:
+        subset = records[:n]
+        ranking = OracleUser(target).rank(subset)
+        learn(subset, ranking, config)  # warm-up (first-call allocations, lazy imports)
+        times = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            result = learn(subset, ranking, config)
+            times.append(time.perf_counter() - start)
+        median = float(np.median(times))
+        last = median
+        print(f"n={n} T={result.length} k={args.k} pairs={result.n_pairs} "
+              f"segment_comparisons={result.n_comparisons} iterations={result.iterations} "
+              f"evaluations={result.evaluations} median={median:.3f}s "
+              f"min={min(times):.3f}s max={max(times):.3f}s")
+    if last is not None and 12 in sizes:
+        print(f"learn_seconds_n12={last:.4f}")
+    elif last is not None:
+        print(f"learn_seconds_n{sizes[-1]}={last:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
