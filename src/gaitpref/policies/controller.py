@@ -40,6 +40,9 @@ class ControllerConfig:
     speed_feedback: float = 0.15  # foot placement per m/s of speed error
     lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
     pitch_feedback: float = 0.15  # leg length per rad of pitch error
+    # leg length per rad/s of pitch rate, damping the bound's pitching while one pair is in
+    # the air (falls 2 -> 1 on seed 0, 1 -> 0 on seed 1); not needed by trot and pace
+    pitch_rate_feedback: float | tuple[float, float, float] = (0.0, 0.0, 0.005)
     pitch_integral_gain: float = 0.6
     roll_feedback: float = 0.15
     load_compensation: float = 1.5
@@ -142,6 +145,10 @@ class GaitController:
         pitch_target = pitch_cmd + self._pitch_i  # the integral trims steady pitch bias
         height = (g("height") - crouch)[:, None] + _HIP_X * np.sin(pitch_target)[:, None]
         height = height + cfg.pitch_feedback * (pitch_target - pitch_meas)[:, None] * _FRONT
+        # pitch-rate damping through the same front/rear leg-length difference (the free
+        # joint's angular velocity is in the body frame; nose up is -y)
+        pitch_rate = -observation["base_ang_vel"][:, 1]
+        height = height - (g("pitch_rate_feedback") * pitch_rate)[:, None] * _FRONT
         height = height - cfg.roll_feedback * roll_meas[:, None] * robot.SIDE
         z = -height + np.where(in_stance, 0.0, lift * np.sin(np.pi * swing_progress))
 
