@@ -27,7 +27,7 @@ class RolloutSpec:
     seconds: float = 10.0
     seed: int = 0
     policy: str = "controller"
-    env: EnvConfig = EnvConfig(episode_seconds=1e9)
+    env: EnvConfig = EnvConfig(episode_seconds=1e9, compute_reward=False)
 
 
 def rollout_batch(omegas: Sequence[Omega], spec: RolloutSpec = RolloutSpec(),

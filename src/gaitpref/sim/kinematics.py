@@ -1,45 +1,60 @@
-"""Batched orientation helpers (quaternions are MuJoCo's w, x, y, z)."""
+"""Batched orientation helpers (quaternions are MuJoCo's w, x, y, z).
+
+Each quantity is computed from the quaternion's entries directly, not from a full rotation
+matrix: these run several times per control step for every robot."""
 
 from __future__ import annotations
 
 import numpy as np
 
 
+def _wxyz(quat: np.ndarray):
+    quat = np.asarray(quat)
+    return quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+
+
 def rotation_matrices(quat: np.ndarray) -> np.ndarray:
     """(N, 4) wxyz -> (N, 3, 3) body-to-world rotations."""
-    w, x, y, z = (quat[..., i] for i in range(4))
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    w, x, y, z = _wxyz(quat)
+    out = np.empty(np.shape(quat)[:-1] + (3, 3))
+    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 1] = 2 * (x * y - w * z)
+    out[..., 0, 2] = 2 * (x * z + w * y)
+    out[..., 1, 0] = 2 * (x * y + w * z)
+    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 2] = 2 * (y * z - w * x)
+    out[..., 2, 0] = 2 * (x * z - w * y)
+    out[..., 2, 1] = 2 * (y * z + w * x)
+    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
 
 
 def gravity_in_base(quat: np.ndarray) -> np.ndarray:
-    """The unit gravity direction (0, 0, -1) expressed in the base frame."""
-    rot = rotation_matrices(quat)
-    return -rot[..., 2, :]
+    """The unit gravity direction (0, 0, -1) expressed in the base frame: minus R's last row."""
+    w, x, y, z = _wxyz(quat)
+    return -np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
 
 
 def up_axis_z(quat: np.ndarray) -> np.ndarray:
-    return rotation_matrices(quat)[..., 2, 2]
+    w, x, y, z = _wxyz(quat)
+    return 1 - 2 * (x * x + y * y)
 
 
 def pitch(quat: np.ndarray) -> np.ndarray:
     """Nose-up positive pitch: the elevation of the body's forward axis."""
-    forward = rotation_matrices(quat)[..., :, 0]
-    return np.arcsin(np.clip(forward[..., 2], -1.0, 1.0))
+    w, x, y, z = _wxyz(quat)
+    return np.arcsin(np.clip(2 * (x * z - w * y), -1.0, 1.0))
 
 
 def roll(quat: np.ndarray) -> np.ndarray:
     """Left side up positive: the elevation of the body's left axis."""
-    left = rotation_matrices(quat)[..., :, 1]
-    return np.arcsin(np.clip(left[..., 2], -1.0, 1.0))
+    w, x, y, z = _wxyz(quat)
+    return np.arcsin(np.clip(2 * (y * z + w * x), -1.0, 1.0))
 
 
 def heading(quat: np.ndarray) -> np.ndarray:
-    forward = rotation_matrices(quat)[..., :, 0]
-    return np.arctan2(forward[..., 1], forward[..., 0])
+    w, x, y, z = _wxyz(quat)
+    return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
 
 
 def forward_velocity(quat: np.ndarray, lin_vel_world: np.ndarray) -> np.ndarray:

@@ -42,6 +42,7 @@ class EnvConfig:
     push_interval_s: float = 0.0  # 0 disables pushes
     push_speed: float = 0.3  # m/s kick to the base's horizontal velocity
     friction_range: tuple[float, float] = (1.0, 1.0)  # per-robot floor friction scale
+    compute_reward: bool = True  # rollouts score afterwards from the record; RL needs it live
     nthread: int = 0  # 0: $GAITPREF_SIM_THREADS, else 2 (one per core here)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
 
@@ -150,7 +151,8 @@ class PupperVecEnv:
         self.steps += 1
 
         obs = self.observe()
-        rew = self._reward(obs, actions, prev_action)
+        rew = (self._reward(obs, actions, prev_action) if self.config.compute_reward
+               else np.zeros(self.num_envs))
         fell = self.fallen(obs)
         terminated = fell | unstable
         truncated = (self.steps >= self.max_steps) & ~terminated
