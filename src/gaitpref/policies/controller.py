@@ -66,6 +66,9 @@ class ControllerConfig:
     # the contact pattern shifts a little (agreement costs about the same fraction). Not for
     # pace: there the shorter stance cut its speed (0.25 -> 0.13 m/s) rather than helping
     duty_drop_at_max_speed: float | tuple[float, float, float] = (0.1, 0.0, 0.1)
+    # fraction of the kd/kp damping lag fed forward (see act). Pace: speed short 0.19 -> 0.06
+    # (seed 1) and no falls; bound: no falls on seeds 0 and 1; trot: no clear gain
+    velocity_feedforward: float | tuple[float, float, float] = (0.0, 0.35, 0.35)
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
 
 
@@ -82,6 +85,7 @@ class GaitController:
         self.config = config
         self._speed_i: np.ndarray | None = None
         self._pitch_i: np.ndarray | None = None
+        self._prev_joints: np.ndarray | None = None
 
     def _state(self, n: int, new_episode: np.ndarray) -> None:
         if self._speed_i is None or len(self._speed_i) != n:
@@ -167,7 +171,16 @@ class GaitController:
         force_world[..., 0] = np.where(in_stance, push[:, None] / n_stance, 0.0)
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
         offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
-        return joints + offsets.reshape(n, 12)
+        # the servos' damping (kd) resists every joint motion: lead the target by kd/kp times
+        # the joint speed of the planned motion (backward difference of the IK targets)
+        if self._prev_joints is None or self._prev_joints.shape != joints.shape:
+            self._prev_joints = joints.copy()
+        fresh = t < 1e-9
+        self._prev_joints[fresh] = joints[fresh]
+        joint_speed = (joints - self._prev_joints) / dt
+        self._prev_joints = joints.copy()
+        feedforward = g("velocity_feedforward")[:, None] * robot.KD / robot.KP * joint_speed
+        return joints + offsets.reshape(n, 12) + feedforward
 
     @staticmethod
     def _support_centroid(phase: np.ndarray, gait: np.ndarray, stance_ratio: np.ndarray) -> np.ndarray:
