@@ -172,7 +172,9 @@ class GaitController:
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
         offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
         # the servos' damping (kd) resists every joint motion: lead the target by kd/kp times
-        # the joint speed of the planned motion (backward difference of the IK targets)
+        # the joint speed of the IK targets (backward difference). The difference also carries
+        # the change of the attitude/speed feedback terms, a derivative action on them: a clean
+        # central difference of the plan alone was worse (pace 5 falls, bound 3 on seed 0)
         if self._prev_joints is None or self._prev_joints.shape != joints.shape:
             self._prev_joints = joints.copy()
         fresh = t < 1e-9
