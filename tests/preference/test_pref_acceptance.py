@@ -12,7 +12,9 @@ def test_learning_beats_the_top_ranked_candidate(draws, capsys):
     learned, top = m["learned"], m["top"]
     with capsys.disabled():
         print(f"\n[acceptance n=8, 20 draws] learned {json.dumps(learned)}\n"
-              f"[acceptance n=8, 20 draws] top-1   {json.dumps(top)}")
+              f"[acceptance n=8, 20 draws] top-1   {json.dumps(top)}\n"
+              f"[acceptance n=8, 20 draws] candidates' mean (no ranking) "
+              f"{json.dumps(m['candidate_mean'])}")
     assert learned["gait_accuracy"] >= 0.9
     assert learned["velocity_error"] < top["velocity_error"]
     assert learned["pitch_error"] < top["pitch_error"]

@@ -15,11 +15,13 @@ without bound.
 The gait prior is weak but not zero. The gait weights enter the reward linearly, and a
 ranking is often separated by velocity, pitch and the fixed penalties alone (falls, torque);
 the maximum-margin-like fit then sets the gait weights by the *close* pairs -- e.g. two
-trotting rollouts, the better of which trots less cleanly because it also walks faster -- and
-with no gait prior picked the wrong gait in 20-35 % of oracle draws (n = 8, three sets of 20
-draws, the gait controller of this repository). A weak pull toward the candidates' gait mix
-(0.1) brought that to 0-10 %, with temperature 0.3 and prior weight 0.3 (0.1 was worse on
-velocity; see the preference tests and `gaitpref.preference.synthetic`).
+trotting rollouts, the better of which trots less cleanly because it also walks faster. With
+no gait prior the deployed gait was wrong in 10-20 % of oracle draws (n = 8, three seeded
+sets of 20 draws, this repository's gait controller; 15-30 % with temperature 0.1 and prior
+weight 0.1); a weak pull toward the candidates' gait mix (0.1) brought that to 0-5 %.
+Temperature 0.3 and prior weight 0.3 were the best of a small grid (tau 0.1-0.5, weights
+0.01-3) on those draws; prior weight 0.1 left the velocity error 1.5x larger. See
+`gaitpref.preference.synthetic` to rerun such a comparison.
 
 Omega stays in bounds by construction: omega = lower + (upper - lower) * sigmoid(z), and the
 optimiser works on z. Everything is deterministic for a given config (the seed only draws
@@ -41,9 +43,9 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from gaitpref.errors import ConfigError, TrajectoryError
+from gaitpref.errors import ConfigError, RankingError, TrajectoryError
 from gaitpref.preference.ranking import Ranking
-from gaitpref.preference.segments import SegmentComparisons, SegmentSpec
+from gaitpref.preference.segments import SegmentComparisons, SegmentSpec, segment_returns
 from gaitpref.task.omega import COMPONENTS, DIM, LOWER, UPPER, Omega
 from gaitpref.task.reward import RewardFeatures, RewardWeights, reward
 
@@ -89,7 +91,7 @@ class LearnResult:
     loss: float  # final objective (data + prior)
     data_loss: float  # mean BCE over the segment comparisons
     accuracy: float | None  # training pairwise accuracy of whole-trajectory returns (strict pairs)
-    segment_accuracy: float  # the same over the segment comparisons (ties count when |d| small)
+    segment_accuracy: float  # the same over the segment comparisons (tied pairs: half credit)
     uncertainty: tuple[float, ...]  # Laplace: sqrt(diag(H^-1)) of the loss's Hessian in omega
     prior_mean: tuple[float, ...]
     n_rollouts: int
@@ -158,8 +160,6 @@ class PreferenceObjective:
         return reward(self.features, omega, self.config.weights)
 
     def segment_returns(self, omega: torch.Tensor) -> torch.Tensor:
-        from gaitpref.preference.segments import segment_returns
-
         return segment_returns(self.per_step(omega), self.comparisons.starts, self.k)
 
     def prior(self, omega: torch.Tensor) -> torch.Tensor:
@@ -318,7 +318,9 @@ def lbfgs(fun, x0: torch.Tensor, max_iter: int = 100, tolerance: float = 1e-9,
         direction = -q
         slope = float(g @ direction)
         if slope >= 0:  # not a descent direction: restart from steepest descent
-            s_hist.clear(); y_hist.clear(); rho_hist.clear()  # noqa: E702
+            s_hist.clear()
+            y_hist.clear()
+            rho_hist.clear()
             direction = -g * min(1.0, 1.0 / max(float(g.abs().sum()), 1e-12))
             slope = float(g @ direction)
         step = 1.0
@@ -335,9 +337,11 @@ def lbfgs(fun, x0: torch.Tensor, max_iter: int = 100, tolerance: float = 1e-9,
         y = g_new - g
         sy = float(s @ y)
         if sy > 1e-12 * float(y @ y):
-            s_hist.append(s); y_hist.append(y); rho_hist.append(1.0 / sy)  # noqa: E702
+            s_hist.append(s)
+            y_hist.append(y)
+            rho_hist.append(1.0 / sy)
             if len(s_hist) > history:
-                s_hist.pop(0); y_hist.pop(0); rho_hist.pop(0)  # noqa: E702
+                del s_hist[0], y_hist[0], rho_hist[0]
         change = abs(f - f_new)
         x, f, g = x_new, f_new, g_new
         if change <= tolerance * 1e-3 * max(1.0, abs(f)):
@@ -378,8 +382,6 @@ def fit(features: RewardFeatures, ranking: Ranking, candidates: np.ndarray,
     start_time = time.perf_counter()
     n = int(features.forward_velocity.shape[0])
     if ranking.n != n:
-        from gaitpref.errors import RankingError
-
         raise RankingError(f"ranking names {ranking.n} rollouts but {n} were given")
     length = features.length
     pairs, targets = ranking.pair_arrays()
@@ -455,8 +457,6 @@ def learn(records: Sequence[dict[str, np.ndarray]], ranking: Ranking,
           config: LearnConfig = LearnConfig(), names: Sequence[str] | None = None) -> LearnResult:
     """Records of the ranked rollouts (in index order) -> the learned omega."""
     if ranking.n != len(records):
-        from gaitpref.errors import RankingError
-
         raise RankingError(f"ranking names {ranking.n} rollouts but {len(records)} were given")
     features, candidates, _ = features_from_records(records, names)
     return fit(features, ranking, candidates, config)

@@ -76,6 +76,7 @@ class DrawResult:
     ranking: str
     accuracy: float | None
     seconds: float
+    candidate_mean: tuple[float, float] = (0.0, 0.0)  # the prior's centre: mean velocity, pitch
 
 
 def evaluate(draws: Sequence[Draw], mistake_rate: float = 0.0, rationality: float | None = None,
@@ -92,7 +93,7 @@ def evaluate(draws: Sequence[Draw], mistake_rate: float = 0.0, rationality: floa
         result = fit(features, ranking, candidates, replace(config, seed=seed))
         top = draw.candidates[ranking.order[0]].deployed()
         out.append(DrawResult(draw.target, result.deployed, top, str(ranking), result.accuracy,
-                              result.seconds))
+                              result.seconds, tuple(float(v) for v in candidates[:, :2].mean(0))))
     return out
 
 
@@ -108,7 +109,12 @@ def metrics(results: Sequence[DrawResult]) -> dict:
             "deployed_mse": float(np.mean((est - tgt) ** 2)),
         }
 
+    mean = np.array([r.candidate_mean for r in results])
+    tgt = np.array([r.target.to_array()[:2] for r in results])
     return {"learned": errs("learned"), "top": errs("top"),
+            # no ranking at all: the candidates' mean velocity and pitch (the prior's centre)
+            "candidate_mean": {"velocity_error": float(np.mean(np.abs(mean[:, 0] - tgt[:, 0]))),
+                               "pitch_error": float(np.mean(np.abs(mean[:, 1] - tgt[:, 1])))},
             "fit_seconds_median": float(np.median([r.seconds for r in results]))}
 
 
@@ -138,7 +144,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{le['velocity_error']:.3f} |pitch| {le['pitch_error']:.3f} mse "
                   f"{le['deployed_mse']:.3f}   top-1: gait {to['gait_accuracy']:.2f} |v| "
                   f"{to['velocity_error']:.3f} |pitch| {to['pitch_error']:.3f} mse "
-                  f"{to['deployed_mse']:.3f}")
+                  f"{to['deployed_mse']:.3f}   candidates' mean: |v| "
+                  f"{m['candidate_mean']['velocity_error']:.3f} |pitch| "
+                  f"{m['candidate_mean']['pitch_error']:.3f}")
     if args.json:
         print(json.dumps(rows, indent=2))
     return 0
