@@ -34,6 +34,9 @@ class ControllerConfig:
     height: float = 0.125  # nominal foot depth below the hips
     crouch_at_max_pitch: float = 0.02  # lower the body a little at |pitch| = 0.3
     lift: tuple[float, float, float] = (0.035, 0.035, 0.03)  # swing height per gait
+    # fraction of the swing by which the foot's height profile ends early (see act). Trot:
+    # misses 8 -> 6 on seeds 0 and 1 (the v = -0.25 row passes); pace and bound: no clear gain
+    touchdown_early: float | tuple[float, float, float] = (0.3, 0.0, 0.0)
     ramp_s: float = 0.5  # ramp speed, pitch and lift in over this long after a reset
     speed_integral_gain: float = 3.0
     speed_integral_limit: float = 0.15
@@ -154,7 +157,10 @@ class GaitController:
         pitch_rate = -observation["base_ang_vel"][:, 1]
         height = height - (g("pitch_rate_feedback") * pitch_rate)[:, None] * _FRONT
         height = height - cfg.roll_feedback * roll_meas[:, None] * robot.SIDE
-        z = -height + np.where(in_stance, 0.0, lift * np.sin(np.pi * swing_progress))
+        # the lagging servos put the foot down late (0.08 s behind the pattern): finish the
+        # height profile early so the foot meets the ground when its stance begins
+        lift_progress = np.clip(swing_progress / (1.0 - g("touchdown_early")[:, None]), 0.0, 1.0)
+        z = -height + np.where(in_stance, 0.0, lift * np.sin(np.pi * lift_progress))
 
         # foot targets are world-aligned (gravity-vertical); express them in the base frame
         foot_world = np.stack([x, y, z], axis=-1)  # (N, 4, 3), heading frame
