@@ -37,6 +37,9 @@ class ControllerConfig:
     # fraction of the swing by which the foot's height profile ends early (see act). Trot:
     # misses 8 -> 6 on seeds 0 and 1 (the v = -0.25 row passes); pace and bound: no clear gain
     touchdown_early: float | tuple[float, float, float] = (0.3, 0.0, 0.0)
+    # m of stroke shift per m/s of command (see act). Trot: misses 6 -> 4 / 3 on seeds 0 / 1,
+    # +-0.5 m/s now reached except backward nose-down
+    stroke_shift_per_speed: float | tuple[float, float, float] = (0.05, 0.0, 0.0)
     ramp_s: float = 0.5  # ramp speed, pitch and lift in over this long after a reset
     speed_integral_gain: float = 3.0
     speed_integral_limit: float = 0.15
@@ -141,6 +144,12 @@ class GaitController:
         x_swing = (-stride / 2 + (stride + placement) * smooth
                    + g("swing_overshoot")[:, None] * stride * np.sin(np.pi * swing_progress))
         x = np.where(in_stance, x_stance, x_swing) + cfg.foot_offset_x
+        # centre the stroke behind the hips when walking forward and ahead of them when walking
+        # backward: the body leans into its direction of travel. A forward shift takes
+        # forward reach, which a nose-down body lacks (hip stop): fade it out toward -0.3 rad
+        shift = -g("stroke_shift_per_speed") * v_cmd
+        shift = np.where(shift > 0, shift * np.clip(1.0 + pitch_cmd / 0.3, 0.0, 1.0), shift)
+        x = x + shift[:, None]
         y = np.broadcast_to(cfg.lateral_feedback * v_lat[:, None] + robot.SIDE * cfg.stance_width, (n, 4))
         support = self._support_centroid(phase + cfg.sway_lead, gait, stance_ratio)  # (N, 2)
         sway = np.array(cfg.sway)[gait][:, None] * np.clip(t / cfg.ramp_s, 0, 1)[:, None]
