@@ -4,7 +4,8 @@ A phase-based foot trajectory generator for the commanded gait (the same pattern
 reward's), stride from the commanded velocity with a speed integral, body pitch from
 leg-length differences plus attitude feedback, foot targets rotated by the measured attitude,
 analytic leg IK, and load compensation (weight plus a forward drive force) for the soft
-kp = 5 servos.
+kp = 5 servos, with a feed-forward of their damping lag. Per gait: the trot's stroke leans
+into the direction of travel and its feet come down early; the bound damps its pitch rate.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    # height, the speed_* gains, drive_force, swing_overshoot and duty_drop_at_max_speed take
-    # a float (every gait) or a (trot, pace, bound) tuple: see _per_gait
+    # fields typed `float | tuple` take a float (every gait) or a (trot, pace, bound) tuple,
+    # see _per_gait; height, the speed_* gains, drive_force and swing_overshoot take either too
     height: float = 0.125  # nominal foot depth below the hips
     crouch_at_max_pitch: float = 0.02  # lower the body a little at |pitch| = 0.3
     lift: tuple[float, float, float] = (0.035, 0.035, 0.03)  # swing height per gait
