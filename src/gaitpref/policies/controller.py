@@ -43,7 +43,10 @@ class ControllerConfig:
     stroke_shift_per_speed: float | tuple[float, float, float] = (0.05, 0.0, 0.0)
     ramp_s: float = 0.5  # ramp speed, pitch and lift in over this long after a reset
     speed_integral_gain: float = 3.0
-    speed_integral_limit: float = 0.15
+    # m/s the integral may add to the stride. Trot: a longer commanded stride than the soft
+    # servos can follow made it slower (limit 0.35: 7 misses), so its speed error is closed
+    # with ground force instead (speed_force_gain); misses 4 -> 1 on seed 0, 3 -> 1 on seed 1
+    speed_integral_limit: float | tuple[float, float, float] = (0.1, 0.15, 0.15)
     speed_feedback: float = 0.15  # foot placement per m/s of speed error
     lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
     pitch_feedback: float = 0.15  # leg length per rad of pitch error
@@ -61,8 +64,8 @@ class ControllerConfig:
     # forward ground force shared by the stance feet, added to the load compensation: the soft
     # servos alone lag the stance sweep (foot travel about a third of the target's), so the
     # body was carried at about half the commanded speed
-    drive_force: float = 10.0  # N per m/s of command
-    speed_force_gain: float = 20.0  # N per m/s of speed error
+    drive_force: float | tuple[float, float, float] = (12.0, 10.0, 10.0)  # N per m/s of command
+    speed_force_gain: float | tuple[float, float, float] = (40.0, 20.0, 20.0)  # N per m/s of speed error
     # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
     # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
     sway: tuple[float, float, float] = (0.0, 0.6, 0.6)
