@@ -62,6 +62,10 @@ class LearnConfig:
     temperature: float = 0.3  # Bradley-Terry temperature on length-normalised returns
     prior_weight: float = 0.3  # toward the candidates' mean velocity and pitch
     gait_prior_weight: float = 0.1  # toward the candidates' mean gait weights (weak)
+    # the prior's centre: the candidates' plain mean, or their mean weighted by rank (halving
+    # per place). "ranked" made the learned gait follow the top-ranked candidate's in the
+    # default study (deployed MSE at n = 4/8/12: 0.101/0.115/0.083 against 0.084/0.115/0.035)
+    prior_centre: str = "mean"
     optimizer: str = "lbfgs"
     max_iter: int = 200  # L-BFGS iterations or Adam steps
     lr: float = 0.05  # Adam step size (on z); L-BFGS uses unit steps with backtracking
@@ -80,6 +84,8 @@ class LearnConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be a non-negative number, got {value!r}")
+        if self.prior_centre not in ("mean", "ranked"):
+            raise ConfigError(f"prior_centre must be 'mean' or 'ranked', got {self.prior_centre!r}")
         if not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise ConfigError(f"max_iter must be a positive integer, got {self.max_iter!r}")
 
@@ -368,10 +374,14 @@ def adam(fun, x0: torch.Tensor, steps: int = 400, lr: float = 0.05, tolerance: f
     return x, steps, steps, False
 
 
-def prior_mean_of(candidates: np.ndarray) -> np.ndarray:
+def prior_mean_of(candidates: np.ndarray, ranking: Ranking | None = None,
+                  centre: str = "mean") -> np.ndarray:
     cands = np.asarray(candidates, dtype=np.float64).reshape(-1, DIM)
     if len(cands) == 0:
         raise ConfigError("the prior needs at least one candidate omega")
+    if centre == "ranked" and ranking is not None:
+        weights = 0.5 ** ranking.rank_of().astype(np.float64)
+        return (weights[:, None] * cands).sum(axis=0) / weights.sum()
     return cands.mean(axis=0)
 
 
@@ -386,7 +396,7 @@ def fit(features: RewardFeatures, ranking: Ranking, candidates: np.ndarray,
     length = features.length
     pairs, targets = ranking.pair_arrays()
     comparisons = SegmentComparisons.build(pairs, targets, length, config.segments, config.seed)
-    mu = prior_mean_of(candidates)
+    mu = prior_mean_of(candidates, ranking, config.prior_centre)
     objective = PreferenceObjective(features, comparisons, torch.as_tensor(mu), config)
 
     init = mu.copy()
