@@ -31,9 +31,13 @@ _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 @dataclass(frozen=True)
 class ControllerConfig:
     # fields typed `float | tuple` take a float (every gait) or a (trot, pace, bound) tuple,
-    # see _per_gait; height, the speed_* gains, drive_force and swing_overshoot take either too
+    # see _per_gait; height, the speed_* gains, the drive forces and swing_overshoot take either too
     height: float = 0.125  # nominal foot depth below the hips
-    crouch_at_max_pitch: float = 0.02  # lower the body a little at |pitch| = 0.3
+    crouch_at_max_pitch: float = 0.02  # lower the body a little at pitch = +0.3 (nose up)
+    # and at pitch = -0.3 (nose down): lower hips reach further forward within the hip stop,
+    # which the front feet need when nose-down. Trot at -0.5 m/s / -0.3 rad: -0.16 -> -0.41
+    # m/s with 0.045 (the same crouch nose-up cost agreement: 0.54 at -0.5 / +0.3)
+    crouch_at_max_nose_down: float | tuple[float, float, float] = (0.045, 0.02, 0.02)
     lift: tuple[float, float, float] = (0.035, 0.035, 0.03)  # swing height per gait
     # fraction of the swing by which the foot's height profile ends early (see act). Trot:
     # misses 8 -> 6 on seeds 0 and 1 (the v = -0.25 row passes); pace and bound: no clear gain
@@ -64,7 +68,11 @@ class ControllerConfig:
     # forward ground force shared by the stance feet, added to the load compensation: the soft
     # servos alone lag the stance sweep (foot travel about a third of the target's), so the
     # body was carried at about half the commanded speed
-    drive_force: float | tuple[float, float, float] = (12.0, 10.0, 10.0)  # N per m/s of command
+    drive_force: float | tuple[float, float, float] = (12.0, 10.0, 10.0)  # N per m/s, forward
+    # the same when walking backward (the knees point back: the legs push differently each
+    # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
+    # tolerance on seeds 0-2
+    drive_force_backward: float | tuple[float, float, float] = (16.0, 10.0, 10.0)
     speed_force_gain: float | tuple[float, float, float] = (40.0, 20.0, 20.0)  # N per m/s of speed error
     # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
     # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
@@ -161,7 +169,7 @@ class GaitController:
         y = y - sway * support[:, 1:2]
 
         lift = np.array(cfg.lift)[gait][:, None] * np.clip(t / (0.5 * cfg.ramp_s), 0, 1)[:, None]
-        crouch = cfg.crouch_at_max_pitch * np.abs(pitch_cmd) / 0.3
+        crouch = np.where(pitch_cmd < 0, g("crouch_at_max_nose_down"), cfg.crouch_at_max_pitch) * np.abs(pitch_cmd) / 0.3
         pitch_target = pitch_cmd + self._pitch_i  # the integral trims steady pitch bias
         height = (g("height") - crouch)[:, None] + _HIP_X * np.sin(pitch_target)[:, None]
         height = height + cfg.pitch_feedback * (pitch_target - pitch_meas)[:, None] * _FRONT
@@ -186,7 +194,8 @@ class GaitController:
         force_world = np.zeros((n, 4, 3))
         force_world[..., 2] = np.where(in_stance, robot.MASS * 9.81 / n_stance, 0.0)
         # the ground pushing the feet forward pushes the body forward
-        push = g("drive_force") * v_cmd + g("speed_force_gain") * (v_cmd - v_meas)
+        drive = np.where(v_cmd < 0, g("drive_force_backward"), g("drive_force"))
+        push = drive * v_cmd + g("speed_force_gain") * (v_cmd - v_meas)
         force_world[..., 0] = np.where(in_stance, push[:, None] / n_stance, 0.0)
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
         offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
