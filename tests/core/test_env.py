@@ -28,8 +28,13 @@ def test_step_shapes_reward_and_autoreset():
         obs, rew, terminated, truncated, info = env.step(policy.act(obs, omega))
         assert rew.shape == (4,) and np.all(np.isfinite(rew))
     assert truncated.all() and info["final"].all()  # 0.2 s episodes end at step 10
+    obs, rew, terminated, truncated, info = env.step(policy.act(obs, omega))
+    # next-step autoreset: finished robots come back at rest, action ignored, reward 0
+    assert np.allclose(obs["time"], 0.0) and np.allclose(rew, 0.0)
+    assert not terminated.any() and not truncated.any()
+    assert np.allclose(obs["joint_pos"], env.state[:, 8:20])
     obs, *_ = env.step(policy.act(obs, omega))
-    assert np.allclose(obs["time"], 0.02)  # finished robots were reset before this step
+    assert np.allclose(obs["time"], 0.02)
     env.close()
 
 

@@ -3,8 +3,11 @@
 Physics for all robots is stepped in C by `mujoco.rollout` over a thread pool (both cores),
 5 substeps of 4 ms per 50 Hz control step. The API follows Gymnasium's vector-env
 conventions: `reset(seed) -> (obs, info)`, `step(actions) -> (obs, reward, terminated,
-truncated, info)` with automatic reset of finished robots (the returned obs is then the
-first observation of the new episode and `info["final"]` marks them).
+truncated, info)`, with Gymnasium's default "next step" autoreset: a step that ends a robot's
+episode returns its final observation and marks it in `info["final"]`; on the following
+step that robot is reset instead of stepped (its action is ignored, its reward is 0) and
+its first observation is returned. `reset_envs(ids)` resets robots at once instead (for
+learners that want the new episode's observation immediately).
 
 Observations are a dict of arrays with a leading batch axis (see `OBS_KEYS`).
 """
@@ -104,10 +107,10 @@ class PupperVecEnv:
             self._rng = np.random.default_rng(seed)
         if options and "omega" in options:
             self.set_omega(options["omega"])
-        self._reset_envs(np.arange(self.num_envs))
+        self.reset_envs(np.arange(self.num_envs))
         return self.observe(), {}
 
-    def _reset_envs(self, ids: np.ndarray) -> None:
+    def reset_envs(self, ids: np.ndarray) -> None:
         d = self._scratch
         for i in ids:
             mujoco.mj_resetData(self.model, d)
@@ -127,7 +130,8 @@ class PupperVecEnv:
     def step(self, actions: np.ndarray):
         pending = np.flatnonzero(self._pending_reset)
         if len(pending):
-            self._reset_envs(pending)
+            self.reset_envs(pending)
+            fresh = self.state[pending].copy()
         actions = np.clip(np.asarray(actions, dtype=np.float64), self.lower, self.upper)
         self._apply_pushes()
         control = np.repeat(actions[:, None, :], self.substeps, axis=1)
@@ -143,12 +147,20 @@ class PupperVecEnv:
         self.state[:] = np.where(unstable[:, None], self.state, new_state)
         touch = self._out_sensor[:, :, self._touch_adr]
         self.contacts = (np.mean(touch > self.config.contact_force, axis=1) >= 0.5).astype(np.float64)
+        if len(pending):  # robots reset by this step are not stepped: they start from rest
+            self.state[pending] = fresh
+            self.contacts[pending] = 1.0
+            unstable[pending] = False
         q, qd = self.state[:, _QPOS][:, 7:], self.state[:, _QVEL][:, 6:]
         self.torque = np.clip(robot.KP * (actions - q) - robot.KD * qd,
                               -robot.TORQUE_LIMIT, robot.TORQUE_LIMIT)
+        if len(pending):
+            actions[pending] = robot.DEFAULT_POSE
+            self.torque[pending] = 0.0
         prev_action = self.last_action.copy()
         self.last_action = actions
         self.steps += 1
+        self.steps[pending] = 0
 
         obs = self.observe()
         rew = (self._reward(obs, actions, prev_action) if self.config.compute_reward
@@ -156,6 +168,7 @@ class PupperVecEnv:
         fell = self.fallen(obs)
         terminated = fell | unstable
         truncated = (self.steps >= self.max_steps) & ~terminated
+        rew[pending] = 0.0
         done = terminated | truncated
         info = {"fell": fell, "unstable": unstable, "final": done}
         self._pending_reset |= done

@@ -128,7 +128,7 @@ class PupperRslEnv(_RslVecEnv):
         done = terminated | truncated
         ids = np.flatnonzero(done)
         if len(ids):
-            self.env._reset_envs(ids)  # reset now: the returned obs starts the new episode
+            self.env.reset_envs(ids)  # reset now: the returned obs starts the new episode
             self.omega[ids] = self.sample_omega(len(ids))
             self.env.set_omega(self.omega[ids], ids)
         self._resample_mid_episode()
