@@ -55,10 +55,16 @@ class ControllerConfig:
     lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
     pitch_feedback: float = 0.15  # leg length per rad of pitch error
     # leg length per rad/s of pitch rate, damping the bound's pitching while one pair is in
-    # the air (falls 2 -> 1 on seed 0, 1 -> 0 on seed 1); not needed by trot and pace
-    pitch_rate_feedback: float | tuple[float, float, float] = (0.0, 0.0, 0.005)
+    # the air (falls 2 -> 1 on seed 0, 1 -> 0 on seed 1); not needed by trot. Pace rocks fore-aft
+    # too at speed (the front and rear foot of a side touched down steps apart): a little
+    # damping (with the roll-rate damping below) took pace misses 17 -> 0 over seeds 0-3
+    pitch_rate_feedback: float | tuple[float, float, float] = (0.0, 0.0025, 0.005)
     pitch_integral_gain: float = 0.6
     roll_feedback: float = 0.15
+    # leg length per rad/s of roll rate (left legs shorten while the left side rises): damps
+    # the pace's cycle-to-cycle sideways rocking onto the supporting pair, which spread the
+    # touchdowns over several steps at +-0.5 m/s. Sensitive: 0.003-0.004 added falls
+    roll_rate_feedback: float | tuple[float, float, float] = (0.0, 0.002, 0.0)
     load_compensation: float = 1.5
     stance_width: float = 0.0
     # fraction of the body pitch the feet are kept gravity-vertical for: the hips' forward
@@ -178,6 +184,8 @@ class GaitController:
         pitch_rate = -observation["base_ang_vel"][:, 1]
         height = height - (g("pitch_rate_feedback") * pitch_rate)[:, None] * _FRONT
         height = height - cfg.roll_feedback * roll_meas[:, None] * robot.SIDE
+        roll_rate = observation["base_ang_vel"][:, 0]  # body x: + = left side rising
+        height = height - (g("roll_rate_feedback") * roll_rate)[:, None] * robot.SIDE
         # the lagging servos put the foot down late (0.08 s behind the pattern): finish the
         # height profile early so the foot meets the ground when its stance begins
         lift_progress = np.clip(swing_progress / (1.0 - g("touchdown_early")[:, None]), 0.0, 1.0)
