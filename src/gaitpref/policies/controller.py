@@ -74,12 +74,14 @@ class ControllerConfig:
     # forward ground force shared by the stance feet, added to the load compensation: the soft
     # servos alone lag the stance sweep (foot travel about a third of the target's), so the
     # body was carried at about half the commanded speed
-    drive_force: float | tuple[float, float, float] = (12.0, 10.0, 10.0)  # N per m/s, forward
+    drive_force: float | tuple[float, float, float] = (12.0, 10.0, 15.0)  # N per m/s, forward
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
     drive_force_backward: float | tuple[float, float, float] = (16.0, 10.0, 10.0)
-    speed_force_gain: float | tuple[float, float, float] = (40.0, 20.0, 20.0)  # N per m/s of speed error
+    # N per m/s of speed error. Bound: 40 (and a 15 N per m/s forward drive) took its misses
+    # 17 -> 13 over seeds 0-3 (the +0.25 m/s row gets closer to its speed), no falls
+    speed_force_gain: float | tuple[float, float, float] = (40.0, 20.0, 40.0)
     # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
     # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
     sway: tuple[float, float, float] = (0.0, 0.6, 0.6)
