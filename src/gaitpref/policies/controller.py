@@ -5,7 +5,8 @@ reward's), stride from the commanded velocity with a speed integral, body pitch 
 leg-length differences plus attitude feedback, foot targets rotated by the measured attitude,
 analytic leg IK, and load compensation (weight plus a forward drive force) for the soft
 kp = 5 servos, with a feed-forward of their damping lag. Per gait: the trot's stroke leans
-into the direction of travel and its feet come down early; the bound damps its pitch rate.
+into the direction of travel and its feet come down early; the bound rocks its pitch with the
+gait cycle (damping the pitch rate about that wave) and pushes forward with its rear pair.
 """
 
 from __future__ import annotations
@@ -74,7 +75,9 @@ class ControllerConfig:
     # forward ground force shared by the stance feet, added to the load compensation: the soft
     # servos alone lag the stance sweep (foot travel about a third of the target's), so the
     # body was carried at about half the commanded speed
-    drive_force: float | tuple[float, float, float] = (12.0, 10.0, 15.0)  # N per m/s, forward
+    # Bound: 18 with the rear push (the +0.25 m/s row was slow): misses 5 -> 2 over seeds 0-3
+    # (17 and 20 each gave 6-7 and a fall: sensitive)
+    drive_force: float | tuple[float, float, float] = (12.0, 10.0, 18.0)  # N per m/s, forward
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
@@ -96,6 +99,18 @@ class ControllerConfig:
     # (seed 1) and no falls; bound: no falls on seeds 0 and 1; trot: no clear gain
     velocity_feedforward: float | tuple[float, float, float] = (0.0, 0.35, 0.35)
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
+    # bound: a pitch oscillation at the gait cycle (rad amplitude) added to the pitch target,
+    # nose-up peak at gait phase pitch_wave_peak (mid front swing: the front pair lifts from
+    # 0.55), so the stance pair rocks the free end up instead of letting it drop; the
+    # pitch-rate damping then acts on the rate relative to this wave (damping the absolute
+    # rate: misses 2 -> 9 over seeds 0-3). 0.03 with the rear push below: misses 13 -> 2 over
+    # seeds 0-3; peaks 0.65-0.7 or amplitudes >= 0.045 added falls
+    pitch_wave: float | tuple[float, float, float] = (0.0, 0.0, 0.03)
+    pitch_wave_peak: float = 0.75
+    # fraction of the forward push (drive + speed force) carried by the rear stance feet alone
+    # while any is down. Bound: the front pair's push pitches the nose down onto it; pushing
+    # from the rear pair alone (with the wave) took misses 9 -> 5 over seeds 0-3
+    rear_push: float | tuple[float, float, float] = (0.0, 0.0, 1.0)
 
 
 def _per_gait(value, gait: np.ndarray) -> np.ndarray:
@@ -179,12 +194,17 @@ class GaitController:
         lift = np.array(cfg.lift)[gait][:, None] * np.clip(t / (0.5 * cfg.ramp_s), 0, 1)[:, None]
         crouch = np.where(pitch_cmd < 0, g("crouch_at_max_nose_down"), cfg.crouch_at_max_pitch) * np.abs(pitch_cmd) / 0.3
         pitch_target = pitch_cmd + self._pitch_i  # the integral trims steady pitch bias
+        # the bound's pitch wave (see ControllerConfig.pitch_wave) and its rate, for the damping
+        wave_arg = 2 * np.pi * (phase - cfg.pitch_wave_peak + 0.25)
+        wave_amp = g("pitch_wave") * ramp
+        pitch_target = pitch_target + wave_amp * np.sin(wave_arg)
+        wave_rate = wave_amp * 2 * np.pi / cycle * np.cos(wave_arg)
         height = (g("height") - crouch)[:, None] + _HIP_X * np.sin(pitch_target)[:, None]
         height = height + cfg.pitch_feedback * (pitch_target - pitch_meas)[:, None] * _FRONT
         # pitch-rate damping through the same front/rear leg-length difference (the free
         # joint's angular velocity is in the body frame; nose up is -y)
         pitch_rate = -observation["base_ang_vel"][:, 1]
-        height = height - (g("pitch_rate_feedback") * pitch_rate)[:, None] * _FRONT
+        height = height - (g("pitch_rate_feedback") * (pitch_rate - wave_rate))[:, None] * _FRONT
         height = height - cfg.roll_feedback * roll_meas[:, None] * robot.SIDE
         roll_rate = observation["base_ang_vel"][:, 0]  # body x: + = left side rising
         height = height - (g("roll_rate_feedback") * roll_rate)[:, None] * robot.SIDE
@@ -206,7 +226,11 @@ class GaitController:
         # the ground pushing the feet forward pushes the body forward
         drive = np.where(v_cmd < 0, g("drive_force_backward"), g("drive_force"))
         push = drive * v_cmd + g("speed_force_gain") * (v_cmd - v_meas)
-        force_world[..., 0] = np.where(in_stance, push[:, None] / n_stance, 0.0)
+        # the bound's rear pair carries the push alone while it is down (see rear_push)
+        rear = in_stance & (_FRONT < 0)
+        n_rear = np.maximum(rear.sum(axis=1, keepdims=True), 1)
+        share = g("rear_push")[:, None] * rear.any(axis=1, keepdims=True)
+        force_world[..., 0] = push[:, None] * ((1 - share) * in_stance / n_stance + share * rear / n_rear)
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
         offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
         # the servos' damping (kd) resists every joint motion: lead the target by kd/kp times
