@@ -66,6 +66,13 @@ class LearnConfig:
     # per place). "ranked" made the learned gait follow the top-ranked candidate's in the
     # default study (deployed MSE at n = 4/8/12: 0.101/0.115/0.083 against 0.084/0.115/0.035)
     prior_centre: str = "mean"
+    # the data term is a mean over comparisons, so a fixed prior would weigh as much against
+    # 12 ranked rollouts as against 4. A ranking of n carries about n - 1 independent
+    # comparisons: scale the prior by (reference_n - 1) / (n - 1); 0 disables the scaling.
+    # Measured (default study, deployed MSE n = 4/8/12): unscaled 0.100/0.066/0.034 (worse
+    # than top-1's 0.022 at 12); reference 4: 0.100/0.033/0.001 but the n = 8 fit then loses
+    # to top-1 at a 30 % oracle mistake rate; reference 6: 0.115/0.066/0.002, robust to noise
+    prior_reference_n: int = 6
     optimizer: str = "lbfgs"
     max_iter: int = 200  # L-BFGS iterations or Adam steps
     lr: float = 0.05  # Adam step size (on z); L-BFGS uses unit steps with backtracking
@@ -86,6 +93,8 @@ class LearnConfig:
                 raise ConfigError(f"{name} must be a non-negative number, got {value!r}")
         if self.prior_centre not in ("mean", "ranked"):
             raise ConfigError(f"prior_centre must be 'mean' or 'ranked', got {self.prior_centre!r}")
+        if not isinstance(self.prior_reference_n, int) or self.prior_reference_n < 0:
+            raise ConfigError(f"prior_reference_n must be a non-negative integer, got {self.prior_reference_n!r}")
         if not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise ConfigError(f"max_iter must be a positive integer, got {self.max_iter!r}")
 
@@ -159,6 +168,9 @@ class PreferenceObjective:
         prior_w = torch.zeros(DIM, dtype=_DTYPE)
         prior_w[:2] = config.prior_weight
         prior_w[2:] = config.gait_prior_weight
+        n = int(features.forward_velocity.shape[0])
+        if config.prior_reference_n and n > 1:
+            prior_w = prior_w * (config.prior_reference_n - 1) / (n - 1)
         self._prior_w = prior_w / _HALF_WIDTH ** 2
 
     # pieces -----------------------------------------------------------------------------------
