@@ -16,9 +16,7 @@ GRIDS = {
 }
 # Cells the gait controller is known to miss. Strict: a cell that starts passing fails here,
 # so this list always says exactly where the controller stands. Issue #2 stays open for them.
-KNOWN_GAPS = {
-    ("bound", 0.25, -0.15): "forward nose-down bound reaches about +0.10 m/s of +0.25",
-}
+KNOWN_GAPS: dict = {}
 
 
 def velocity_tolerance(gait: str, velocity: float) -> float:

@@ -78,6 +78,12 @@ class ControllerConfig:
     # Bound: 18 with the rear push (the +0.25 m/s row was slow): misses 5 -> 2 over seeds 0-3
     # (17 and 20 each gave 6-7 and a fall: sensitive)
     drive_force: float | tuple[float, float, float] = (12.0, 10.0, 18.0)  # N per m/s, forward
+    # added to drive_force when walking forward nose-down, in full at pitch -0.3 rad (scaled by
+    # the commanded nose-down pitch): the front feet lack forward reach then (hip stop). Bound
+    # 16 (8 at its -0.15 rad): +0.25 m/s / -0.15 rad speed +0.104 -> +0.175 on seed 0, misses
+    # 2 -> 0 over seeds 0-3, 7 -> 5 over seeds 4-7 (falls unchanged). Sensitive: 8, 12 and 14
+    # each left a miss on seeds 0-3 (4, 18 and 20 did not)
+    drive_force_nose_down: float | tuple[float, float, float] = (0.0, 0.0, 16.0)
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
@@ -224,7 +230,9 @@ class GaitController:
         force_world = np.zeros((n, 4, 3))
         force_world[..., 2] = np.where(in_stance, robot.MASS * 9.81 / n_stance, 0.0)
         # the ground pushing the feet forward pushes the body forward
-        drive = np.where(v_cmd < 0, g("drive_force_backward"), g("drive_force"))
+        nose_down = np.clip(-pitch_cmd, 0.0, None) / 0.3
+        drive = np.where(v_cmd < 0, g("drive_force_backward"),
+                         g("drive_force") + g("drive_force_nose_down") * nose_down)
         push = drive * v_cmd + g("speed_force_gain") * (v_cmd - v_meas)
         # the bound's rear pair carries the push alone while it is down (see rear_push)
         rear = in_stance & (_FRONT < 0)
