@@ -14,8 +14,8 @@ GRIDS = {
     "pace": ((-0.5, -0.25, 0.0, 0.25, 0.5), (-0.3, 0.0, 0.3), 0.75),
     "bound": ((-0.25, 0.0, 0.25), (-0.15, 0.0, 0.15), 0.65),
 }
-# Cells the gait controller is known to miss. Strict: a cell that starts passing fails here,
-# so this list always says exactly where the controller stands. Issue #2 stays open for them.
+# Cells the gait controller is known to miss (none at present). Strict: a listed cell that
+# starts passing fails here, so this list always says exactly where the controller stands.
 KNOWN_GAPS: dict = {}
 
 
