@@ -122,17 +122,22 @@ async def json_body(request: Request) -> dict:
     return body
 
 
-def check_description(value: Any) -> str:
+def check_text(value: Any, field: str, limit: int, empty_hint: str = "") -> str:
+    """A required string field, whitespace collapsed, non-empty and at most `limit` chars."""
     if value is None:
-        raise ApiError(400, "description is missing")
+        raise ApiError(400, f"{field} is missing")
     if not isinstance(value, str):
-        raise ApiError(400, f"description must be a string, got {type(value).__name__}")
+        raise ApiError(400, f"{field} must be a string, got {type(value).__name__}")
     text = " ".join(value.split())
     if not text:
-        raise ApiError(400, "description is empty; say what behaviour you want")
-    if len(text) > MAX_DESCRIPTION:
-        raise ApiError(400, f"description is {len(text)} characters; the limit is {MAX_DESCRIPTION}")
+        raise ApiError(400, f"{field} is empty{empty_hint}")
+    if len(text) > limit:
+        raise ApiError(400, f"{field} is {len(text)} characters; the limit is {limit}")
     return text
+
+
+def check_description(value: Any) -> str:
+    return check_text(value, "description", MAX_DESCRIPTION, "; say what behaviour you want")
 
 
 def check_n(value: Any) -> int:
@@ -195,16 +200,7 @@ def check_order(value: Any, ids: list[str]) -> list[list[int]]:
 
 
 def check_name(value: Any) -> str:
-    if value is None:
-        raise ApiError(400, "name is missing")
-    if not isinstance(value, str):
-        raise ApiError(400, f"name must be a string, got {type(value).__name__}")
-    text = " ".join(value.split())
-    if not text:
-        raise ApiError(400, "name is empty")
-    if len(text) > MAX_NAME:
-        raise ApiError(400, f"name is {len(text)} characters; the limit is {MAX_NAME}")
-    return text
+    return check_text(value, "name", MAX_NAME)
 
 
 def check_id(value: Any, what: str) -> str:
