@@ -27,8 +27,8 @@ from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse
 
-from gaitpref.app.server import (App, ApiError, N_MAX, N_MIN, check_description, json_body,
-                                 rollout_urls, static_dir)
+from gaitpref.app.server import (App, ApiError, N_MAX, N_MIN, check_description, check_text,
+                                 json_body, rollout_urls, static_dir)
 from gaitpref.app.store import dumps, now
 from gaitpref.errors import ConfigError
 from gaitpref.task.omega import Omega
@@ -189,20 +189,16 @@ def attach_study(app: FastAPI, path: Path) -> Study:
     @app.post("/api/study/trials", status_code=201)
     async def start(request: Request):
         body = await json_body(request)
-        participant = body.get("participant", "anonymous")
-        if not isinstance(participant, str) or not participant.strip() or len(participant) > 100:
-            raise ApiError(400, "participant must be a non-empty string of at most 100 characters")
+        participant = check_text(body.get("participant", "anonymous"), "participant", 100)
         description = check_description(body.get("description"))
-        out = await run_in_threadpool(study.start, participant.strip(), description)
+        out = await run_in_threadpool(study.start, participant, description)
         return JSONResponse(out, status_code=201)
 
     @app.post("/api/study/trials/{trial_id}/feedback")
     async def feedback(trial_id: str, request: Request):
         body = await json_body(request)
-        text = body.get("text")
-        if not isinstance(text, str) or not text.strip() or len(text) > 500:
-            raise ApiError(400, "text must be a non-empty string of at most 500 characters")
-        return await run_in_threadpool(study.feedback, trial_id, " ".join(text.split()))
+        text = check_text(body.get("text"), "text", 500)
+        return await run_in_threadpool(study.feedback, trial_id, text)
 
     @app.get("/api/study/trials/{trial_id}/finals")
     async def finals(trial_id: str):
