@@ -2,7 +2,6 @@
 
 import json
 
-import pytest
 
 from gaitpref.preference.synthetic import evaluate, metrics
 

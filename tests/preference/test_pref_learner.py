@@ -7,7 +7,7 @@ import torch
 
 from gaitpref.errors import ConfigError, RankingError, TrajectoryError
 from gaitpref.preference.learner import (LearnConfig, PreferenceObjective, features_from_records,
-                                         fit, laplace_uncertainty, learn, omega_from_z)
+                                         laplace_uncertainty, learn, omega_from_z)
 from gaitpref.preference.ranking import parse_ranking
 from gaitpref.preference.segments import SegmentComparisons, SegmentSpec
 from gaitpref.task.omega import LOWER, UPPER

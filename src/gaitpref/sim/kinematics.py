@@ -1,7 +1,8 @@
 """Batched orientation helpers (quaternions are MuJoCo's w, x, y, z).
 
-Each quantity is computed from the quaternion's entries directly, not from a full rotation
-matrix: these run several times per control step for every robot."""
+Each quantity is computed from the quaternion's entries directly (rows and columns of the
+rotation matrix as needed), not from a full matrix: these run several times per control step
+for every robot."""
 
 from __future__ import annotations
 
@@ -11,22 +12,6 @@ import numpy as np
 def _wxyz(quat: np.ndarray):
     quat = np.asarray(quat)
     return quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-
-
-def rotation_matrices(quat: np.ndarray) -> np.ndarray:
-    """(N, 4) wxyz -> (N, 3, 3) body-to-world rotations."""
-    w, x, y, z = _wxyz(quat)
-    out = np.empty(np.shape(quat)[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - w * z)
-    out[..., 0, 2] = 2 * (x * z + w * y)
-    out[..., 1, 0] = 2 * (x * y + w * z)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - w * x)
-    out[..., 2, 0] = 2 * (x * z - w * y)
-    out[..., 2, 1] = 2 * (y * z + w * x)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return out
 
 
 def gravity_in_base(quat: np.ndarray) -> np.ndarray:

@@ -13,7 +13,6 @@ saved as `trajectory.npz`. Keys:
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -57,10 +56,3 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
 def slice_record(record: dict[str, np.ndarray], start: int, stop: int | None = None) -> dict:
     out = {k: (v[start:stop] if k in STEP_KEYS else v) for k, v in record.items()}
     return out
-
-
-def load_summary(directory: Path) -> dict:
-    path = Path(directory) / "summary.json"
-    if not path.exists():
-        raise TrajectoryError(f"no summary.json in {directory}")
-    return json.loads(path.read_text())

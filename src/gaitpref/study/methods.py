@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import zlib
 
-import numpy as np
 
 from gaitpref.study.metrics import normalised_regret, omega_metrics
 from gaitpref.study.tasks import StudyTask
@@ -92,8 +91,3 @@ def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...], conf
         row["train_accuracy"] = "" if accuracy is None else f"{accuracy:.4f}"
         rows.append(row)
     return rows
-
-
-def mean_std(values) -> tuple[float, float]:
-    arr = np.asarray(list(values), dtype=float)
-    return (float(arr.mean()), float(arr.std())) if len(arr) else (float("nan"), float("nan"))

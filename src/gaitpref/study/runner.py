@@ -11,20 +11,16 @@ from __future__ import annotations
 import csv
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from gaitpref.errors import ConfigError
-from gaitpref.study.metrics import normalised_regret, omega_metrics
 from gaitpref.study.tasks import StudyTask
 
 METHODS = ("lgpl", "pl", "l2r", "lpl", "top1")
 ROW_FIELDS = ("task", "method", "n", "seed", "omega_raw", "omega_deployed", "mse_raw",
               "mse_deployed", "mse_vel_pitch", "gait_correct", "vel_error", "pitch_error",
               "regret", "train_accuracy")
-
 
 @dataclass(frozen=True)
 class StudyConfig:
@@ -55,10 +51,8 @@ class StudyConfig:
         if self.jobs < 1:
             raise ConfigError("--jobs must be at least 1")
 
-
 def cell_key(row: dict) -> tuple[str, str, int, int]:
     return (str(row["task"]), str(row["method"]), int(row["n"]), int(row["seed"]))
-
 
 def read_results(path: Path) -> list[dict]:
     if not path.exists():
@@ -66,7 +60,6 @@ def read_results(path: Path) -> list[dict]:
     with path.open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if r.get("regret") not in (None, "")]
     return rows
-
 
 def planned_groups(tasks: list[StudyTask], config: StudyConfig, done: set) -> list[tuple]:
     groups = []
@@ -77,7 +70,6 @@ def planned_groups(tasks: list[StudyTask], config: StudyConfig, done: set) -> li
                 if missing:
                     groups.append((task, n, seed, missing))
     return groups
-
 
 def run_study(tasks: list[StudyTask], config: StudyConfig, out_dir: Path,
               progress: bool = True) -> list[dict]:
@@ -102,7 +94,6 @@ def run_study(tasks: list[StudyTask], config: StudyConfig, out_dir: Path,
         bar.close()
     return rows
 
-
 def _rewrite(path: Path, rows: list[dict]) -> None:
     tmp = path.with_suffix(".csv.tmp")
     with tmp.open("w", newline="") as f:
@@ -111,7 +102,6 @@ def _rewrite(path: Path, rows: list[dict]) -> None:
         for row in rows:
             writer.writerow({k: row.get(k, "") for k in ROW_FIELDS})
     tmp.replace(path)
-
 
 def _execute(groups, config: StudyConfig):
     if config.jobs == 1:
@@ -125,13 +115,11 @@ def _execute(groups, config: StudyConfig):
         for future in as_completed(futures):
             yield future.result()
 
-
 def _init_worker(threads: int) -> None:
     import torch
 
     torch.set_num_threads(threads)
     os.environ["GAITPREF_SIM_THREADS"] = str(threads)
-
 
 class _NoBar:
     def update(self, n):
@@ -140,7 +128,6 @@ class _NoBar:
     def close(self):
         pass
 
-
 def _progress(total: int, enabled: bool):
     if not enabled:
         return _NoBar()
@@ -148,23 +135,9 @@ def _progress(total: int, enabled: bool):
 
     return tqdm(total=total, desc="study cells", unit="cell", dynamic_ncols=True)
 
-
 # one group ------------------------------------------------------------------------------------
 def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...],
               config: StudyConfig) -> list[dict]:
     from gaitpref.study import methods as study_methods
 
     return study_methods.run_group(task, n, seed, methods, config)
-
-
-def config_dict(config: StudyConfig) -> dict:
-    return asdict(config)
-
-
-def mean_over(rows: list[dict], key: str) -> float:
-    values = [float(r[key]) for r in rows]
-    return float(np.mean(values)) if values else float("nan")
-
-
-__all__ = ["METHODS", "StudyConfig", "run_study", "read_results", "omega_metrics",
-           "normalised_regret", "mean_over"]

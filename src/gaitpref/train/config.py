@@ -121,9 +121,9 @@ def _build(cls, data: Any, where: str):
     if unknown:
         raise ConfigError(f"unknown config key {(where + '.' if where else '') + unknown[0]!r}")
     values = {}
+    defaults = cls()
     for name, value in data.items():
-        f = fields[name]
-        default = getattr(cls(), name)
+        default = getattr(defaults, name)
         key = f"{where}.{name}" if where else name
         if dataclasses.is_dataclass(default):
             values[name] = _build(type(default), value, key)
