@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from gaitpref.policies.controller import GaitController
 from gaitpref.robot import model as robot
@@ -61,12 +62,45 @@ def test_instability_resets_and_reports_without_crashing():
     env.close()
 
 
+def test_mass_and_servo_randomisation_change_the_physics_and_redraw_at_reset():
+    dr = EnvConfig(mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.8, 1.1), kd_range=(0.8, 1.4))
+    env = PupperVecEnv(6, dr, seed=5)
+    env.reset(seed=5)
+    base = env.model
+    masses = np.array([m.body_mass.sum() for m in env.models])
+    assert np.all((masses >= 0.9 * base.body_mass.sum() - 1e-9) & (masses <= 1.2 * base.body_mass.sum() + 1e-9))
+    assert len(set(np.round(masses, 6))) == 6
+    kp = np.array([m.actuator_gainprm[0, 0] for m in env.models])
+    assert np.allclose(kp, env.kp[:, 0]) and np.allclose([m.actuator_biasprm[0, 1] for m in env.models], -kp)
+    assert np.allclose([m.actuator_biasprm[0, 2] for m in env.models], -env.kd[:, 0])
+    assert base.body_mass.sum() == pytest.approx(robot.MASS, abs=0.05)  # the shared model is untouched
+    before = masses.copy()
+    env.reset_envs(np.array([0]))
+    after = np.array([m.body_mass.sum() for m in env.models])
+    assert after[0] != before[0] and np.array_equal(after[1:], before[1:])
+    env.close()
+
+
+def test_heavier_softer_robot_stands_lower():
+    """The randomised parameters reach MuJoCo: standing on the same targets, a heavy robot on
+    soft servos sags further than a light one on stiff servos."""
+    heights = []
+    for mass, kp in ((0.9, 1.1), (1.2, 0.8)):
+        env = PupperVecEnv(1, EnvConfig(mass_range=(mass, mass), kp_range=(kp, kp), init_noise=0.0), seed=0)
+        env.reset(seed=0)
+        for _ in range(50):
+            obs, *_ = env.step(robot.DEFAULT_POSE[None])
+        heights.append(obs["base_pos"][0, 2])
+        env.close()
+    assert heights[1] < heights[0] - 0.005
+
+
 def test_pushes_and_friction_randomisation_run():
     env = PupperVecEnv(8, EnvConfig(push_interval_s=0.5, friction_range=(0.6, 1.4)), seed=3)
-    frictions = {m.geom_friction[0, 0] for m in env.models}
-    assert len(frictions) > 1
     omega = np.array([[0.0, 0.0, 1, 0, 0]] * 8)
     obs, _ = env.reset(seed=3)
+    frictions = {m.geom_friction[0, 0] for m in env.models}
+    assert len(frictions) > 1
     policy = GaitController()
     for _ in range(60):
         obs, *_ = env.step(policy.act(obs, omega))

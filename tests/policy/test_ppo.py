@@ -72,8 +72,22 @@ def test_toml_config(tmp_path):
         TrainConfig.from_toml(tmp_path / "missing.toml")
     from importlib import resources
 
-    shipped = resources.files("gaitpref.train").joinpath("residual.toml")
-    TrainConfig.from_toml(str(shipped)).validate()
+    for name in ("residual.toml", "residual_finetune.toml", "residual_stage3.toml"):
+        TrainConfig.from_toml(str(resources.files("gaitpref.train").joinpath(name))).validate()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[env]\nkp_range = [1.1, 0.8]\n", "kp_range must be 0 < low <= high"),
+    ("[env]\nmass_range = [0.0, 1.0]\n", "mass_range must be 0 < low <= high"),
+    ("[env]\ncom_shift = -0.01\n", "com_shift must be >= 0"),
+    ("[env]\ngait_odds = [0, 0, 0]\n", "gait_odds must be three non-negative numbers"),
+    ("[env]\ngait_odds = [1, 1]\n", "gait_odds"),
+])
+def test_bad_randomisation_settings_are_named(tmp_path, text, message):
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        TrainConfig.from_toml(path).validate()
 
 
 def test_resume_with_other_network_sizes_is_a_config_error(trained_checkpoint, tiny_config, tmp_path):

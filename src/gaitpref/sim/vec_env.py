@@ -14,6 +14,7 @@ Observations are a dict of arrays with a leading batch axis (see `OBS_KEYS`).
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import dataclass, field
 
@@ -44,7 +45,14 @@ class EnvConfig:
     init_noise: float = 0.02  # rad of joint noise at reset
     push_interval_s: float = 0.0  # 0 disables pushes
     push_speed: float = 0.3  # m/s kick to the base's horizontal velocity
-    friction_range: tuple[float, float] = (1.0, 1.0)  # per-robot floor friction scale
+    # domain randomisation, drawn per robot at every reset (facts.md's ranges are the paper's;
+    # all off by default): floor friction, whole-robot mass, base centre-of-mass shift (m, x
+    # and y, uniform within +-), servo kp and kd scales
+    friction_range: tuple[float, float] = (1.0, 1.0)
+    mass_range: tuple[float, float] = (1.0, 1.0)
+    com_shift: float = 0.0
+    kp_range: tuple[float, float] = (1.0, 1.0)
+    kd_range: tuple[float, float] = (1.0, 1.0)
     compute_reward: bool = True  # rollouts score afterwards from the record; RL needs it live
     nthread: int = 0  # 0: $GAITPREF_SIM_THREADS, else 2 (one per core here)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
@@ -65,8 +73,12 @@ class PupperVecEnv:
         self.model = base_model
         self._rng = np.random.default_rng(seed)
         self.models = [base_model] * self.num_envs
-        if config.friction_range != (1.0, 1.0):
-            self.models = [self._with_friction(base_model) for _ in range(self.num_envs)]
+        self.randomised = any(r != (1.0, 1.0) for r in (config.friction_range, config.mass_range,
+                                                        config.kp_range, config.kd_range)) or config.com_shift > 0
+        if self.randomised:  # one model per robot, its parameters redrawn at each of its resets
+            self.models = [copy.copy(base_model) for _ in range(self.num_envs)]
+        self.kp = np.full((self.num_envs, 1), robot.KP)
+        self.kd = np.full((self.num_envs, 1), robot.KD)
         nthread = config.nthread or int(os.environ.get("GAITPREF_SIM_THREADS", "2"))
         self._datas = [mujoco.MjData(base_model) for _ in range(nthread)]
         self._runner = mj_rollout.Rollout(nthread=nthread)
@@ -88,11 +100,22 @@ class PupperVecEnv:
         self._out_sensor = np.zeros((n, self.substeps, base_model.nsensordata))
 
     # configuration ----------------------------------------------------------------------------
-    def _with_friction(self, base: mujoco.MjModel) -> mujoco.MjModel:
-        m = mujoco.MjModel.from_xml_path(str(robot.model_path()))
-        scale = self._rng.uniform(*self.config.friction_range)
-        m.geom_friction[:, 0] = base.geom_friction[:, 0] * scale
-        return m
+    def _randomise(self, ids: np.ndarray) -> None:
+        base, c, rng = self.model, self.config, self._rng
+        base_body = base.body("base").id
+        for i in ids:
+            m = self.models[i]
+            m.geom_friction[:, 0] = base.geom_friction[:, 0] * rng.uniform(*c.friction_range)
+            mass = rng.uniform(*c.mass_range)
+            m.body_mass[:] = base.body_mass * mass
+            m.body_inertia[:] = base.body_inertia * mass
+            m.body_ipos[base_body] = base.body_ipos[base_body]
+            m.body_ipos[base_body, :2] += rng.uniform(-c.com_shift, c.com_shift, 2)
+            self.kp[i] = robot.KP * rng.uniform(*c.kp_range)
+            self.kd[i] = robot.KD * rng.uniform(*c.kd_range)
+            m.actuator_gainprm[:, 0] = self.kp[i]
+            m.actuator_biasprm[:, 1] = -self.kp[i]
+            m.actuator_biasprm[:, 2] = -self.kd[i]
 
     def set_omega(self, omega: np.ndarray, env_ids: np.ndarray | None = None) -> None:
         omega = np.asarray(omega, dtype=np.float64)
@@ -111,6 +134,8 @@ class PupperVecEnv:
         return self.observe(), {}
 
     def reset_envs(self, ids: np.ndarray) -> None:
+        if self.randomised:
+            self._randomise(ids)
         d = self._scratch
         for i in ids:
             mujoco.mj_resetData(self.model, d)
@@ -152,7 +177,7 @@ class PupperVecEnv:
             self.contacts[pending] = 1.0
             unstable[pending] = False
         q, qd = self.state[:, _QPOS][:, 7:], self.state[:, _QVEL][:, 6:]
-        self.torque = np.clip(robot.KP * (actions - q) - robot.KD * qd,
+        self.torque = np.clip(self.kp * (actions - q) - self.kd * qd,
                               -robot.TORQUE_LIMIT, robot.TORQUE_LIMIT)
         if len(pending):
             actions[pending] = robot.DEFAULT_POSE

@@ -21,12 +21,22 @@ class EnvSettings:
     grid_fraction: float = 0.5  # share of omegas drawn from the grid values, the rest uniform
     push_interval_s: float = 3.0  # 0 disables pushes
     push_speed: float = 0.3
+    # gait draw odds (trot, pace, bound): the bound is the hardest to hold at speed
+    gait_odds: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    # domain randomisation per robot and episode (see gaitpref.sim.vec_env.EnvConfig)
     friction_range: tuple[float, float] = (0.6, 1.4)
+    mass_range: tuple[float, float] = (1.0, 1.0)
+    com_shift: float = 0.0
+    kp_range: tuple[float, float] = (1.0, 1.0)
+    kd_range: tuple[float, float] = (1.0, 1.0)
     obs_noise: float = 0.0  # sd of Gaussian noise added to the actor's observation vector
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     residual_penalty: float = 0.05  # x sum of squared raw residual outputs
     velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
     velocity_bonus_sigma: float = 0.1  # m/s
+    # + this x the commanded gait's contact agreement, on top of r_omega's own gait term:
+    # feet on the ground through the pattern's stance (the bound's touchdowns come late)
+    gait_bonus: float = 0.0
     reward_scale: float = 0.1
 
 
@@ -105,9 +115,15 @@ class TrainConfig:
             raise ConfigError(f"total_steps must be >= 1, got {self.total_steps}")
         if self.ppo.num_mini_batches < 1 or self.steps_per_iteration % self.ppo.num_mini_batches:
             raise ConfigError("num_envs x num_steps_per_env must divide into num_mini_batches")
-        lo, hi = self.env.friction_range
-        if not 0 < lo <= hi:
-            raise ConfigError(f"friction_range must be 0 < low <= high, got {self.env.friction_range}")
+        for name in ("friction_range", "mass_range", "kp_range", "kd_range"):
+            lo, hi = getattr(self.env, name)
+            if not 0 < lo <= hi:
+                raise ConfigError(f"{name} must be 0 < low <= high, got {getattr(self.env, name)}")
+        if self.env.com_shift < 0:
+            raise ConfigError(f"com_shift must be >= 0, got {self.env.com_shift}")
+        odds = self.env.gait_odds
+        if len(odds) != 3 or min(odds) < 0 or sum(odds) <= 0:
+            raise ConfigError(f"gait_odds must be three non-negative numbers, not all 0, got {list(odds)}")
         if self.policy.action_scale <= 0 or self.policy.action_clip <= 0:
             raise ConfigError("action_scale and action_clip must be positive")
         return self
@@ -150,7 +166,7 @@ def _coerce(value: Any, default: Any, key: str) -> Any:
             raise ConfigError(f"config key {key!r} must be a string")
         return value
     if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)) or (default and len(value) != len(default) and key.endswith("range")):
+        if not isinstance(value, (list, tuple)) or (default and len(value) != len(default) and key.endswith(("range", "odds"))):
             raise ConfigError(f"config key {key!r} must be a list like {list(default)}")
         kind = type(default[0]) if default else float
         try:

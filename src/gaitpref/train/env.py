@@ -7,12 +7,12 @@
 - actions are the network's raw outputs u; joint targets are the GaitController's plus
   `action_scale * clip(u)` for a residual policy, else the default pose plus that.
 - reward: the env's r_omega minus `residual_penalty * |u|^2` minus `fall_penalty` at a fall,
-  plus an optional sharper velocity term `velocity_bonus * exp(-((v - omega_v) / sigma)^2)`,
-  times `reward_scale`.
+  plus an optional sharper velocity term `velocity_bonus * exp(-((v - omega_v) / sigma)^2)`
+  and `gait_bonus` x the commanded gait's contact agreement, times `reward_scale`.
 - finished robots are reset at once, so the returned observation is the new episode's first
   one (rsl-rl's convention); `extras["time_outs"]` marks truncations for bootstrapping.
-- domain randomisation: per-robot floor friction and random pushes (the env's options),
-  observation noise here. kp/kd/mass randomisation is not done (the env has no such option).
+- domain randomisation: per-robot floor friction, mass, base CoM shift, servo kp and kd
+  (redrawn at each reset) and random pushes (the env's options), observation noise here.
 """
 
 from __future__ import annotations
@@ -48,7 +48,9 @@ class PupperRslEnv(_RslVecEnv):
         e = config.env
         seed = config.seed if seed is None else seed
         env_cfg = EnvConfig(episode_seconds=e.episode_seconds, push_interval_s=e.push_interval_s,
-                            push_speed=e.push_speed, friction_range=tuple(e.friction_range))
+                            push_speed=e.push_speed, friction_range=tuple(e.friction_range),
+                            mass_range=tuple(e.mass_range), com_shift=e.com_shift,
+                            kp_range=tuple(e.kp_range), kd_range=tuple(e.kd_range))
         self.env = PupperVecEnv(config.num_envs, env_cfg, seed=seed)
         self.num_envs = config.num_envs
         self.num_actions = robot.NUM_JOINTS
@@ -73,7 +75,8 @@ class PupperRslEnv(_RslVecEnv):
         on_grid = rng.random(n) < frac
         v = np.where(on_grid, rng.choice(GRID_VELOCITIES, n), rng.uniform(*VELOCITY_BOUNDS, n))
         p = np.where(rng.random(n) < frac, rng.choice(GRID_PITCHES, n), rng.uniform(*PITCH_BOUNDS, n))
-        gait = np.eye(3)[rng.integers(0, 3, n)]
+        odds = np.asarray(self.config.env.gait_odds, dtype=np.float64)
+        gait = np.eye(3)[rng.choice(3, n, p=odds / odds.sum())]
         return np.column_stack([v, p, gait])
 
     def _resample_mid_episode(self) -> None:
@@ -123,6 +126,10 @@ class PupperRslEnv(_RslVecEnv):
         if e.velocity_bonus:
             v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
             total = total + e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
+        if e.gait_bonus:
+            gait = np.argmax(self.omega[:, 2:5], axis=1)
+            agree = np.stack([agreement_per_step(obs["contacts"], obs["time"], g) for g in GAITS], axis=1)
+            total = total + e.gait_bonus * agree[np.arange(self.num_envs), gait]
         self.stats.add(obs, self.omega, self.env.steps, rew, terminated, truncated)
 
         done = terminated | truncated
