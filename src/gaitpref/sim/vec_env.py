@@ -25,7 +25,7 @@ from mujoco import rollout as mj_rollout
 
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
-from gaitpref.task.gaits import GAITS, agreement_per_step
+from gaitpref.task.gaits import GAITS, gait_agreement_features
 from gaitpref.task.reward import RewardFeatures, RewardWeights, reward
 
 OBS_KEYS = ("time", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "gravity",
@@ -34,6 +34,7 @@ OBS_KEYS = ("time", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "gr
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _QPOS = slice(1, 1 + 19)  # FULLPHYSICS layout: time, qpos (19), qvel (18)
 _QVEL = slice(20, 20 + 18)
+_OWN_CLOCK = {g: 0.0 for g in GAITS}  # the gait patterns' phase is the env's clock: shift 0
 
 
 @dataclass(frozen=True)
@@ -188,14 +189,15 @@ class PupperVecEnv:
         self.steps[pending] = 0
 
         obs = self.observe()
-        rew = (self._reward(obs, actions, prev_action) if self.config.compute_reward
+        agreement = gait_agreement_features(obs["contacts"], obs["time"], _OWN_CLOCK)
+        rew = (self._reward(obs, actions, prev_action, agreement) if self.config.compute_reward
                else np.zeros(self.num_envs))
         fell = self.fallen(obs)
         terminated = fell | unstable
         truncated = (self.steps >= self.max_steps) & ~terminated
         rew[pending] = 0.0
         done = terminated | truncated
-        info = {"fell": fell, "unstable": unstable, "final": done}
+        info = {"fell": fell, "unstable": unstable, "final": done, "gait_agreement": agreement}
         self._pending_reset |= done
         return obs, rew, terminated, truncated, info
 
@@ -244,10 +246,8 @@ class PupperVecEnv:
             "action": self.last_action.copy(), "torque": self.torque.copy(),
         }
 
-    def _reward(self, obs, actions, prev_action) -> np.ndarray:
+    def _reward(self, obs, actions, prev_action, agreement) -> np.ndarray:
         """r_omega for this step, with each gait's pattern on the env's own clock (shift 0)."""
-        t = obs["time"]
-        agreement = np.stack([agreement_per_step(obs["contacts"], t, g) for g in GAITS], axis=-1)
         ang = obs["base_ang_vel"]
         feats = RewardFeatures(
             forward_velocity=torch.as_tensor(kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"]))[:, None],

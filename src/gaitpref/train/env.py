@@ -27,7 +27,6 @@ from gaitpref.policies.learned import observation_vector
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
-from gaitpref.task.gaits import GAITS, agreement_per_step
 from gaitpref.task.omega import PITCH_BOUNDS, VELOCITY_BOUNDS
 from gaitpref.train.config import TrainConfig
 
@@ -126,11 +125,10 @@ class PupperRslEnv(_RslVecEnv):
         if e.velocity_bonus:
             v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
             total = total + e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
+        commanded = info["gait_agreement"][np.arange(self.num_envs), np.argmax(self.omega[:, 2:5], axis=1)]
         if e.gait_bonus:
-            gait = np.argmax(self.omega[:, 2:5], axis=1)
-            agree = np.stack([agreement_per_step(obs["contacts"], obs["time"], g) for g in GAITS], axis=1)
-            total = total + e.gait_bonus * agree[np.arange(self.num_envs), gait]
-        self.stats.add(obs, self.omega, self.env.steps, rew, terminated, truncated)
+            total = total + e.gait_bonus * commanded
+        self.stats.add(obs, self.omega, self.env.steps, rew, terminated, truncated, commanded)
 
         done = terminated | truncated
         ids = np.flatnonzero(done)
@@ -161,7 +159,7 @@ class EpisodeStats:
         self.vel_err = self.pitch_err = self.gait = self.reward = 0.0
         self.falls = self.episodes = 0
 
-    def add(self, obs, omega, steps, reward, terminated, truncated) -> None:
+    def add(self, obs, omega, steps, reward, terminated, truncated, gait_agreement) -> None:
         settled = steps >= SETTLE_STEPS
         self.reward += float(np.sum(reward))
         self.falls += int(np.sum(terminated))
@@ -170,13 +168,11 @@ class EpisodeStats:
             return
         v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
         p = kin.pitch(obs["base_quat"])
-        gait = np.argmax(omega[:, 2:5], axis=1)
-        agree = np.stack([agreement_per_step(obs["contacts"], obs["time"], g) for g in GAITS], axis=1)
         s = settled
         self.n += int(s.sum())
         self.vel_err += float(np.sum(np.abs(v - omega[:, 0])[s]))
         self.pitch_err += float(np.sum(np.abs(p - omega[:, 1])[s]))
-        self.gait += float(np.sum(agree[np.arange(len(gait)), gait][s]))
+        self.gait += float(np.sum(gait_agreement[s]))
 
     def pop(self, env_steps: int) -> dict[str, float]:
         n = max(self.n, 1)
