@@ -48,3 +48,32 @@ def test_eval_policy_cli_small(capsys, trained_checkpoint):
     out = capsys.readouterr().out.strip().splitlines()
     assert out[-1].startswith("vel_err=") and "fall_rate=" in out[-1]
     assert any(line.startswith("nominal   grid   trot") for line in out)
+
+
+def test_sigterm_stops_training_with_a_resumable_checkpoint(tmp_path):
+    """`kill` on a long run: it checkpoints on the way out and `--resume` carries on from it."""
+    import signal
+    import time
+
+    from gaitpref.policies.learned import load_checkpoint
+
+    config = tmp_path / "tiny.toml"
+    config.write_text("total_steps = 100000000\nnum_envs = 8\nsave_interval = 1000\n"
+                      "[ppo]\nnum_steps_per_env = 8\nnum_learning_epochs = 1\nnum_mini_batches = 2\n"
+                      "[policy]\nactor_hidden = [16]\ncritic_hidden = [16]\n")
+    run = tmp_path / "run"
+    proc = subprocess.Popen(CLI + ["train", "--config", str(config), "--out", str(run), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    while not (run / "tb").is_dir() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    time.sleep(3.0)  # some iterations, none of them a periodic checkpoint (save_interval 1000)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    steps = load_checkpoint(run / "latest.pt")["train"]["steps"]
+    assert steps > 0 and (run / "policy.pt").is_file()
+    more = subprocess.run(CLI + ["train", "--resume", str(run), "--steps", str(steps + 64), "--no-progress"],
+                          capture_output=True, text=True, timeout=120)
+    assert more.returncode == 0, more.stderr
+    assert load_checkpoint(run / "latest.pt")["train"]["steps"] >= steps + 64

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import signal
 import sys
 from pathlib import Path
 
@@ -49,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
 
     command = "gaitpref " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config, out, resume=args.resume, progress=not args.no_progress, command=command)
+    # `kill` (SIGTERM) stops like Ctrl-C: the trainer checkpoints on the way out. A job
+    # started with `&` from a script ignores SIGINT, so SIGTERM is how such runs are stopped
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         max_s = args.max_minutes * 60 if args.max_minutes else None
         figures = trainer.learn(max_seconds=max_s)
@@ -59,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
           + " ".join(f"{k}={figures[k]:.4f}" for k in ("reward_per_step", "vel_err", "pitch_err",
                                                         "gait_match", "falls_per_episode") if k in figures))
     return 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _run_dir(resume: Path) -> Path:
