@@ -95,6 +95,23 @@ def test_heavier_softer_robot_stands_lower():
     assert heights[1] < heights[0] - 0.005
 
 
+def test_action_latency_holds_the_previous_targets_for_its_physics_steps():
+    """With a full control step of latency the new targets act one step late: the two
+    robots' joints part only after the delayed one's targets arrive."""
+    prompt = PupperVecEnv(1, EnvConfig(init_noise=0.0), seed=0)
+    late = PupperVecEnv(1, EnvConfig(init_noise=0.0, max_latency_s=0.02), seed=0)
+    late.reset(seed=0)
+    prompt.reset(seed=0)
+    late.latency[:] = late.substeps  # the most the range allows, fixed for the check
+    bent = robot.DEFAULT_POSE[None] + 0.3
+    moved = []
+    for env in (prompt, late):
+        obs, *_ = env.step(bent)
+        moved.append(np.abs(obs["joint_pos"] - robot.DEFAULT_POSE).max())
+        env.close()
+    assert moved[0] > 0.05 and moved[1] < 0.02
+
+
 def test_pushes_and_friction_randomisation_run():
     env = PupperVecEnv(8, EnvConfig(push_interval_s=0.5, friction_range=(0.6, 1.4)), seed=3)
     omega = np.array([[0.0, 0.0, 1, 0, 0]] * 8)

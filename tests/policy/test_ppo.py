@@ -80,6 +80,7 @@ def test_toml_config(tmp_path):
     ("[env]\nkp_range = [1.1, 0.8]\n", "kp_range must be 0 < low <= high"),
     ("[env]\nmass_range = [0.0, 1.0]\n", "mass_range must be 0 < low <= high"),
     ("[env]\ncom_shift = -0.01\n", "com_shift must be >= 0"),
+    ("[env]\nmax_latency_s = 0.5\n", "max_latency_s must be in"),
     ("[env]\ngait_odds = [0, 0, 0]\n", "gait_odds must be three non-negative numbers"),
     ("[env]\ngait_odds = [1, 1]\n", "gait_odds"),
 ])

@@ -30,3 +30,22 @@ def test_shipped_policy_by_name_walks(tmp_path):
         assert not s["fell"] and abs(s["mean_velocity"] - omega.velocity) < 0.15
     assert export(default_checkpoint_path(), "onnx", tmp_path / "p.onnx") < 1e-5
     assert export(default_checkpoint_path(), "rtneural", tmp_path / "p.json") < 1e-5
+
+
+def test_shipped_policy_meets_the_full_grid_contract():
+    """Issue 7's acceptance, on `gaitpref eval-policy`'s own evaluation (seed 0): no falls on
+    the 45-omega grid, nominal or with pushes and friction changes; mean velocity and pitch
+    errors within 0.05; mean gait match at least 0.85; and better velocity tracking under
+    pushes than the gait controller's."""
+    from gaitpref.policies.controller import GaitController
+    from gaitpref.policies.learned import LearnedPolicy
+    from gaitpref.train.evaluate import aggregate, evaluate, falls
+
+    learned = evaluate(LearnedPolicy.load_default)
+    on_grid = [r for r in learned if r.set == "grid"]
+    assert not falls(on_grid)
+    overall = aggregate(learned)
+    assert overall["vel_err"] <= 0.05 and overall["pitch_err"] <= 0.05 and overall["gait_match"] >= 0.85
+    controller = evaluate(GaitController, conditions=("pushes",))
+    pushed = aggregate([r for r in learned if r.condition == "pushes"])
+    assert pushed["vel_err"] < aggregate(controller)["vel_err"]

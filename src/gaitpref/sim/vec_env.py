@@ -48,12 +48,14 @@ class EnvConfig:
     push_speed: float = 0.3  # m/s kick to the base's horizontal velocity
     # domain randomisation, drawn per robot at every reset (facts.md's ranges are the paper's;
     # all off by default): floor friction, whole-robot mass, base centre-of-mass shift (m, x
-    # and y, uniform within +-), servo kp and kd scales
+    # and y, uniform within +-), servo kp and kd scales, and an action latency of up to
+    # `max_latency_s` (whole physics steps) during which the previous targets still apply
     friction_range: tuple[float, float] = (1.0, 1.0)
     mass_range: tuple[float, float] = (1.0, 1.0)
     com_shift: float = 0.0
     kp_range: tuple[float, float] = (1.0, 1.0)
     kd_range: tuple[float, float] = (1.0, 1.0)
+    max_latency_s: float = 0.0
     compute_reward: bool = True  # rollouts score afterwards from the record; RL needs it live
     nthread: int = 0  # 0: $GAITPREF_SIM_THREADS, else 2 (one per core here)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
@@ -75,11 +77,13 @@ class PupperVecEnv:
         self._rng = np.random.default_rng(seed)
         self.models = [base_model] * self.num_envs
         self.randomised = any(r != (1.0, 1.0) for r in (config.friction_range, config.mass_range,
-                                                        config.kp_range, config.kd_range)) or config.com_shift > 0
+                                                        config.kp_range, config.kd_range)) \
+            or config.com_shift > 0 or config.max_latency_s > 0
         if self.randomised:  # one model per robot, its parameters redrawn at each of its resets
             self.models = [copy.copy(base_model) for _ in range(self.num_envs)]
         self.kp = np.full((self.num_envs, 1), robot.KP)
         self.kd = np.full((self.num_envs, 1), robot.KD)
+        self.latency = np.zeros(self.num_envs, dtype=np.int64)  # physics steps
         nthread = config.nthread or int(os.environ.get("GAITPREF_SIM_THREADS", "2"))
         self._datas = [mujoco.MjData(base_model) for _ in range(nthread)]
         self._runner = mj_rollout.Rollout(nthread=nthread)
@@ -117,6 +121,9 @@ class PupperVecEnv:
             m.actuator_gainprm[:, 0] = self.kp[i]
             m.actuator_biasprm[:, 1] = -self.kp[i]
             m.actuator_biasprm[:, 2] = -self.kd[i]
+            if c.max_latency_s > 0:
+                max_steps = min(int(round(c.max_latency_s / robot.PHYSICS_DT)), self.substeps)
+                self.latency[i] = rng.integers(0, max_steps + 1)
 
     def set_omega(self, omega: np.ndarray, env_ids: np.ndarray | None = None) -> None:
         omega = np.asarray(omega, dtype=np.float64)
@@ -160,7 +167,8 @@ class PupperVecEnv:
             fresh = self.state[pending].copy()
         actions = np.clip(np.asarray(actions, dtype=np.float64), self.lower, self.upper)
         self._apply_pushes()
-        control = np.repeat(actions[:, None, :], self.substeps, axis=1)
+        late = np.arange(self.substeps)[None, :, None] < self.latency[:, None, None]
+        control = np.where(late, self.last_action[:, None, :], actions[:, None, :])
         self._runner.rollout(self.models, self._datas, self.state, control,
                              nstep=self.substeps, state=self._out_state, sensordata=self._out_sensor)
         new_state = self._out_state[:, -1]

@@ -29,6 +29,7 @@ class EnvSettings:
     com_shift: float = 0.0
     kp_range: tuple[float, float] = (1.0, 1.0)
     kd_range: tuple[float, float] = (1.0, 1.0)
+    max_latency_s: float = 0.0
     obs_noise: float = 0.0  # sd of Gaussian noise added to the actor's observation vector
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     residual_penalty: float = 0.05  # x sum of squared raw residual outputs
@@ -121,6 +122,8 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be 0 < low <= high, got {getattr(self.env, name)}")
         if self.env.com_shift < 0:
             raise ConfigError(f"com_shift must be >= 0, got {self.env.com_shift}")
+        if not 0 <= self.env.max_latency_s <= 0.02:
+            raise ConfigError(f"max_latency_s must be in [0, 0.02] (one control step), got {self.env.max_latency_s}")
         odds = self.env.gait_odds
         if len(odds) != 3 or min(odds) < 0 or sum(odds) <= 0:
             raise ConfigError(f"gait_odds must be three non-negative numbers, not all 0, got {list(odds)}")

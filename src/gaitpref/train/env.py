@@ -11,8 +11,8 @@
   and `gait_bonus` x the commanded gait's contact agreement, times `reward_scale`.
 - finished robots are reset at once, so the returned observation is the new episode's first
   one (rsl-rl's convention); `extras["time_outs"]` marks truncations for bootstrapping.
-- domain randomisation: per-robot floor friction, mass, base CoM shift, servo kp and kd
-  (redrawn at each reset) and random pushes (the env's options), observation noise here.
+- domain randomisation: per-robot floor friction, mass, base CoM shift, servo kp and kd,
+  action latency (redrawn at each reset) and random pushes (the env's options), observation noise here.
 """
 
 from __future__ import annotations
@@ -49,7 +49,8 @@ class PupperRslEnv(_RslVecEnv):
         env_cfg = EnvConfig(episode_seconds=e.episode_seconds, push_interval_s=e.push_interval_s,
                             push_speed=e.push_speed, friction_range=tuple(e.friction_range),
                             mass_range=tuple(e.mass_range), com_shift=e.com_shift,
-                            kp_range=tuple(e.kp_range), kd_range=tuple(e.kd_range))
+                            kp_range=tuple(e.kp_range), kd_range=tuple(e.kd_range),
+                            max_latency_s=e.max_latency_s)
         self.env = PupperVecEnv(config.num_envs, env_cfg, seed=seed)
         self.num_envs = config.num_envs
         self.num_actions = robot.NUM_JOINTS
