@@ -3,7 +3,7 @@ import pytest
 
 from gaitpref.policies.controller import GaitController
 from gaitpref.robot import model as robot
-from gaitpref.sim.vec_env import OBS_KEYS, EnvConfig, PupperVecEnv
+from gaitpref.sim.vec_env import OBS_KEYS, EnvConfig, PupperVecEnv, Randomisation
 
 
 def test_model_figures_match_the_reference():
@@ -63,7 +63,8 @@ def test_instability_resets_and_reports_without_crashing():
 
 
 def test_mass_and_servo_randomisation_change_the_physics_and_redraw_at_reset():
-    dr = EnvConfig(mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.8, 1.1), kd_range=(0.8, 1.4))
+    dr = EnvConfig(randomisation=Randomisation(mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.8, 1.1),
+                                              kd_range=(0.8, 1.4)))
     env = PupperVecEnv(6, dr, seed=5)
     env.reset(seed=5)
     base = env.model
@@ -86,7 +87,8 @@ def test_heavier_softer_robot_stands_lower():
     soft servos sags further than a light one on stiff servos."""
     heights = []
     for mass, kp in ((0.9, 1.1), (1.2, 0.8)):
-        env = PupperVecEnv(1, EnvConfig(mass_range=(mass, mass), kp_range=(kp, kp), init_noise=0.0), seed=0)
+        env = PupperVecEnv(1, EnvConfig(randomisation=Randomisation(mass_range=(mass, mass), kp_range=(kp, kp)),
+                                        init_noise=0.0), seed=0)
         env.reset(seed=0)
         for _ in range(50):
             obs, *_ = env.step(robot.DEFAULT_POSE[None])
@@ -99,7 +101,7 @@ def test_action_latency_holds_the_previous_targets_for_its_physics_steps():
     """With a full control step of latency the new targets act one step late: the two
     robots' joints part only after the delayed one's targets arrive."""
     prompt = PupperVecEnv(1, EnvConfig(init_noise=0.0), seed=0)
-    late = PupperVecEnv(1, EnvConfig(init_noise=0.0, max_latency_s=0.02), seed=0)
+    late = PupperVecEnv(1, EnvConfig(init_noise=0.0, randomisation=Randomisation(max_latency_s=0.02)), seed=0)
     late.reset(seed=0)
     prompt.reset(seed=0)
     late.latency[:] = late.substeps  # the most the range allows, fixed for the check
@@ -113,7 +115,7 @@ def test_action_latency_holds_the_previous_targets_for_its_physics_steps():
 
 
 def test_pushes_and_friction_randomisation_run():
-    env = PupperVecEnv(8, EnvConfig(push_interval_s=0.5, friction_range=(0.6, 1.4)), seed=3)
+    env = PupperVecEnv(8, EnvConfig(push_interval_s=0.5, randomisation=Randomisation(friction_range=(0.6, 1.4))), seed=3)
     omega = np.array([[0.0, 0.0, 1, 0, 0]] * 8)
     obs, _ = env.reset(seed=3)
     frictions = {m.geom_friction[0, 0] for m in env.models}

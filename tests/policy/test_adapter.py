@@ -3,6 +3,7 @@ import torch
 
 from gaitpref.policies.controller import GaitController
 from gaitpref.policies.learned import OBS_DIM, observation_vector
+from gaitpref.sim.vec_env import Randomisation
 from gaitpref.train.config import EnvSettings
 from gaitpref.train.env import PRIVILEGED_DIM, PupperRslEnv
 
@@ -26,7 +27,7 @@ def test_shapes_and_tensor_types(tiny_config):
 
 def test_zero_action_is_the_controller_and_resets_are_immediate(tiny_config):
     cfg = tiny_config.replace(env=EnvSettings(episode_seconds=0.1, push_interval_s=0.0,
-                                              friction_range=(1.0, 1.0), omega_resample_s=0.0))
+                                              randomisation=Randomisation(), omega_resample_s=0.0))
     env = PupperRslEnv(cfg)
     ctrl = GaitController()
     try:

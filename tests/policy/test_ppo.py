@@ -61,9 +61,11 @@ def test_resume_needs_training_state(trained_checkpoint, tmp_path):
 
 def test_toml_config(tmp_path):
     good = tmp_path / "a.toml"
-    good.write_text("num_envs = 16\n[env]\nfriction_range = [0.8, 1.2]\n[policy]\nactor_hidden = [64, 64]\n")
+    good.write_text("num_envs = 16\n[env.randomisation]\nkp_range = [0.8, 1.1]\n[policy]\nactor_hidden = [64, 64]\n")
     cfg = TrainConfig.from_toml(good)
-    assert cfg.num_envs == 16 and cfg.env.friction_range == (0.8, 1.2) and cfg.policy.actor_hidden == (64, 64)
+    assert cfg.num_envs == 16 and cfg.env.randomisation.kp_range == (0.8, 1.1) and cfg.policy.actor_hidden == (64, 64)
+    # a section's unset keys keep TrainConfig's defaults, not the section class's own
+    assert cfg.env.randomisation.friction_range == TrainConfig().env.randomisation.friction_range == (0.6, 1.4)
     bad = tmp_path / "b.toml"
     bad.write_text("[ppo]\nlearning_rat = 1e-3\n")
     with pytest.raises(ConfigError, match="ppo.learning_rat"):
@@ -77,10 +79,11 @@ def test_toml_config(tmp_path):
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[env]\nkp_range = [1.1, 0.8]\n", "kp_range must be 0 < low <= high"),
-    ("[env]\nmass_range = [0.0, 1.0]\n", "mass_range must be 0 < low <= high"),
-    ("[env]\ncom_shift = -0.01\n", "com_shift must be >= 0"),
-    ("[env]\nmax_latency_s = 0.5\n", "max_latency_s must be in"),
+    ("[env.randomisation]\nkp_range = [1.1, 0.8]\n", "env.randomisation.kp_range must be 0 < low <= high"),
+    ("[env.randomisation]\nmass_range = [0.0, 1.0]\n", "env.randomisation.mass_range must be 0 < low <= high"),
+    ("[env.randomisation]\ncom_shift = -0.01\n", "env.randomisation.com_shift must be >= 0"),
+    ("[env.randomisation]\nmax_latency_s = 0.5\n", "env.randomisation.max_latency_s must be in"),
+    ("[env.randomisation]\nfriction = 1.0\n", "unknown config key 'env.randomisation.friction'"),
     ("[env]\ngait_odds = [0, 0, 0]\n", "gait_odds must be three non-negative numbers"),
     ("[env]\ngait_odds = [1, 1]\n", "gait_odds"),
 ])

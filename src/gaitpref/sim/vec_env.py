@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from mujoco import rollout as mj_rollout
 
+from gaitpref.errors import ConfigError
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.task.gaits import GAITS, gait_agreement_features
@@ -38,6 +39,39 @@ _OWN_CLOCK = {g: 0.0 for g in GAITS}  # the gait patterns' phase is the env's cl
 
 
 @dataclass(frozen=True)
+class Randomisation:
+    """Domain randomisation, drawn per robot at every reset (facts.md lists the paper's
+    ranges; all off by default): floor friction, whole-robot mass, base centre-of-mass shift
+    (m, x and y, uniform within +-), servo kp and kd scales, and an action latency of up to
+    `max_latency_s` (whole physics steps) during which the previous targets still apply."""
+
+    friction_range: tuple[float, float] = (1.0, 1.0)
+    mass_range: tuple[float, float] = (1.0, 1.0)
+    com_shift: float = 0.0
+    kp_range: tuple[float, float] = (1.0, 1.0)
+    kd_range: tuple[float, float] = (1.0, 1.0)
+    max_latency_s: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return (any(tuple(r) != (1.0, 1.0) for r in (self.friction_range, self.mass_range,
+                                                     self.kp_range, self.kd_range))
+                or self.com_shift > 0 or self.max_latency_s > 0)
+
+    def validate(self, where: str = "randomisation") -> "Randomisation":
+        for name in ("friction_range", "mass_range", "kp_range", "kd_range"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo <= hi:
+                raise ConfigError(f"{where}.{name} must be 0 < low <= high, got {list(getattr(self, name))}")
+        if self.com_shift < 0:
+            raise ConfigError(f"{where}.com_shift must be >= 0, got {self.com_shift}")
+        if not 0 <= self.max_latency_s <= robot.CONTROL_DT:
+            raise ConfigError(f"{where}.max_latency_s must be in [0, {robot.CONTROL_DT}] (one control step), "
+                              f"got {self.max_latency_s}")
+        return self
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     episode_seconds: float = 20.0
     fall_height: float = 0.065  # base centre below this: the body is on the ground
@@ -46,16 +80,7 @@ class EnvConfig:
     init_noise: float = 0.02  # rad of joint noise at reset
     push_interval_s: float = 0.0  # 0 disables pushes
     push_speed: float = 0.3  # m/s kick to the base's horizontal velocity
-    # domain randomisation, drawn per robot at every reset (facts.md's ranges are the paper's;
-    # all off by default): floor friction, whole-robot mass, base centre-of-mass shift (m, x
-    # and y, uniform within +-), servo kp and kd scales, and an action latency of up to
-    # `max_latency_s` (whole physics steps) during which the previous targets still apply
-    friction_range: tuple[float, float] = (1.0, 1.0)
-    mass_range: tuple[float, float] = (1.0, 1.0)
-    com_shift: float = 0.0
-    kp_range: tuple[float, float] = (1.0, 1.0)
-    kd_range: tuple[float, float] = (1.0, 1.0)
-    max_latency_s: float = 0.0
+    randomisation: Randomisation = field(default_factory=Randomisation)
     compute_reward: bool = True  # rollouts score afterwards from the record; RL needs it live
     nthread: int = 0  # 0: $GAITPREF_SIM_THREADS, else 2 (one per core here)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
@@ -76,9 +101,7 @@ class PupperVecEnv:
         self.model = base_model
         self._rng = np.random.default_rng(seed)
         self.models = [base_model] * self.num_envs
-        self.randomised = any(r != (1.0, 1.0) for r in (config.friction_range, config.mass_range,
-                                                        config.kp_range, config.kd_range)) \
-            or config.com_shift > 0 or config.max_latency_s > 0
+        self.randomised = config.randomisation.active
         if self.randomised:  # one model per robot, its parameters redrawn at each of its resets
             self.models = [copy.copy(base_model) for _ in range(self.num_envs)]
         self.kp = np.full((self.num_envs, 1), robot.KP)
@@ -106,7 +129,7 @@ class PupperVecEnv:
 
     # configuration ----------------------------------------------------------------------------
     def _randomise(self, ids: np.ndarray) -> None:
-        base, c, rng = self.model, self.config, self._rng
+        base, c, rng = self.model, self.config.randomisation, self._rng
         base_body = base.body("base").id
         for i in ids:
             m = self.models[i]

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from gaitpref.errors import ConfigError
+from gaitpref.sim.vec_env import Randomisation
 
 
 @dataclass(frozen=True)
@@ -23,13 +24,8 @@ class EnvSettings:
     push_speed: float = 0.3
     # gait draw odds (trot, pace, bound): the bound is the hardest to hold at speed
     gait_odds: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    # domain randomisation per robot and episode (see gaitpref.sim.vec_env.EnvConfig)
-    friction_range: tuple[float, float] = (0.6, 1.4)
-    mass_range: tuple[float, float] = (1.0, 1.0)
-    com_shift: float = 0.0
-    kp_range: tuple[float, float] = (1.0, 1.0)
-    kd_range: tuple[float, float] = (1.0, 1.0)
-    max_latency_s: float = 0.0
+    # per robot and episode, TOML section [env.randomisation]
+    randomisation: Randomisation = field(default_factory=lambda: Randomisation(friction_range=(0.6, 1.4)))
     obs_noise: float = 0.0  # sd of Gaussian noise added to the actor's observation vector
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     residual_penalty: float = 0.05  # x sum of squared raw residual outputs
@@ -93,7 +89,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
-        return _build(cls, data, "")
+        return _build(cls(), data, "")
 
     @classmethod
     def from_toml(cls, path: Path | str) -> "TrainConfig":
@@ -116,14 +112,7 @@ class TrainConfig:
             raise ConfigError(f"total_steps must be >= 1, got {self.total_steps}")
         if self.ppo.num_mini_batches < 1 or self.steps_per_iteration % self.ppo.num_mini_batches:
             raise ConfigError("num_envs x num_steps_per_env must divide into num_mini_batches")
-        for name in ("friction_range", "mass_range", "kp_range", "kd_range"):
-            lo, hi = getattr(self.env, name)
-            if not 0 < lo <= hi:
-                raise ConfigError(f"{name} must be 0 < low <= high, got {getattr(self.env, name)}")
-        if self.env.com_shift < 0:
-            raise ConfigError(f"com_shift must be >= 0, got {self.env.com_shift}")
-        if not 0 <= self.env.max_latency_s <= 0.02:
-            raise ConfigError(f"max_latency_s must be in [0, 0.02] (one control step), got {self.env.max_latency_s}")
+        self.env.randomisation.validate("env.randomisation")
         odds = self.env.gait_odds
         if len(odds) != 3 or min(odds) < 0 or sum(odds) <= 0:
             raise ConfigError(f"gait_odds must be three non-negative numbers, not all 0, got {list(odds)}")
@@ -132,23 +121,23 @@ class TrainConfig:
         return self
 
 
-def _build(cls, data: Any, where: str):
+def _build(defaults, data: Any, where: str):
+    """`defaults` (a dataclass instance) with the fields `data` sets; sections nest."""
     if not isinstance(data, dict):
         raise ConfigError(f"config section [{where or 'top'}] must be a table")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
+    fields = {f.name for f in dataclasses.fields(defaults)}
+    unknown = sorted(set(data) - fields)
     if unknown:
         raise ConfigError(f"unknown config key {(where + '.' if where else '') + unknown[0]!r}")
     values = {}
-    defaults = cls()
     for name, value in data.items():
         default = getattr(defaults, name)
         key = f"{where}.{name}" if where else name
         if dataclasses.is_dataclass(default):
-            values[name] = _build(type(default), value, key)
+            values[name] = _build(default, value, key)
         else:
             values[name] = _coerce(value, default, key)
-    return cls(**values)
+    return dataclasses.replace(defaults, **values)
 
 
 def _coerce(value: Any, default: Any, key: str) -> Any:

@@ -47,10 +47,7 @@ class PupperRslEnv(_RslVecEnv):
         e = config.env
         seed = config.seed if seed is None else seed
         env_cfg = EnvConfig(episode_seconds=e.episode_seconds, push_interval_s=e.push_interval_s,
-                            push_speed=e.push_speed, friction_range=tuple(e.friction_range),
-                            mass_range=tuple(e.mass_range), com_shift=e.com_shift,
-                            kp_range=tuple(e.kp_range), kd_range=tuple(e.kd_range),
-                            max_latency_s=e.max_latency_s)
+                            push_speed=e.push_speed, randomisation=e.randomisation)
         self.env = PupperVecEnv(config.num_envs, env_cfg, seed=seed)
         self.num_envs = config.num_envs
         self.num_actions = robot.NUM_JOINTS

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
-from gaitpref.sim.vec_env import EnvConfig
+from gaitpref.sim.vec_env import EnvConfig, Randomisation
 from gaitpref.task.omega import GAITS, Omega
 
 VELOCITIES = (-0.5, -0.25, 0.0, 0.25, 0.5)
@@ -18,7 +18,8 @@ PITCHES = (-0.3, 0.0, 0.3)
 
 CONDITIONS: dict[str, EnvConfig] = {
     "nominal": EnvConfig(episode_seconds=1e9),
-    "pushes": EnvConfig(episode_seconds=1e9, push_interval_s=2.0, push_speed=0.3, friction_range=(0.6, 1.4)),
+    "pushes": EnvConfig(episode_seconds=1e9, push_interval_s=2.0, push_speed=0.3,
+                        randomisation=Randomisation(friction_range=(0.6, 1.4))),
 }
 
 
