@@ -34,7 +34,7 @@ def test_ppo_iterations_stay_finite_and_checkpoint(tiny_config, tmp_path):
 
 
 def test_resume_continues_the_run(tiny_config, tmp_path):
-    trainer = Trainer(tiny_config, tmp_path, progress=False)
+    trainer = Trainer(tiny_config, tmp_path, progress=False, command="gaitpref train --out A")
     try:
         trainer.learn()
         actor_before = {k: v.clone() for k, v in trainer.alg.actor.state_dict().items()}
@@ -42,7 +42,8 @@ def test_resume_continues_the_run(tiny_config, tmp_path):
         trainer.close()
     cfg = saved_config(tmp_path).replace(total_steps=256)
     assert cfg.num_envs == tiny_config.num_envs and cfg.policy == tiny_config.policy
-    resumed = Trainer(cfg, tmp_path, resume=tmp_path / "latest.pt", progress=False)
+    resumed = Trainer(cfg, tmp_path, resume=tmp_path / "latest.pt", progress=False,
+                      command="gaitpref train --resume A --config B")
     try:
         loaded = resumed.alg.actor.state_dict()
         assert all(torch.equal(loaded[k], v) for k, v in actor_before.items())
@@ -52,6 +53,9 @@ def test_resume_continues_the_run(tiny_config, tmp_path):
     finally:
         resumed.close()
     assert load_checkpoint(tmp_path)["train"]["iteration"] == 4
+    # the policy records every stage's command
+    assert (load_checkpoint(tmp_path / "policy.pt")["meta"]["train_command"]
+            == "gaitpref train --out A && gaitpref train --resume A --config B")
 
 
 def test_resume_needs_training_state(trained_checkpoint, tmp_path):

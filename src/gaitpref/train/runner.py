@@ -85,6 +85,8 @@ class Trainer:
             except (RuntimeError, ValueError, KeyError) as exc:
                 raise ConfigError(f"checkpoint {str(resume)!r} does not fit this config's networks: "
                                   f"{str(exc).splitlines()[0]}") from None
+            # the policy's record of how it was made: every stage's command, in order
+            self.command = " && ".join(c for c in (payload["meta"].get("train_command", ""), command) if c)
             self.iteration = int(payload["train"]["iteration"])
             self.steps = int(payload["train"]["steps"])
             self.wall_s = float(payload["train"]["wall_s"])
