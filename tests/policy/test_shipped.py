@@ -32,7 +32,6 @@ def test_shipped_policy_by_name_walks(tmp_path):
     assert export(default_checkpoint_path(), "rtneural", tmp_path / "p.json") < 1e-5
 
 
-@pytest.mark.xfail(strict=True, reason="issue 7: the shipped checkpoint still falls on fast bounds")
 def test_shipped_policy_meets_the_full_grid_contract():
     """Issue 7's acceptance, on `gaitpref eval-policy`'s own evaluation (seed 0): no falls on
     the 45-omega grid, nominal or with pushes and friction changes; mean velocity and pitch
