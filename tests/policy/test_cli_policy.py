@@ -44,10 +44,11 @@ def test_export_cli(capsys, trained_checkpoint, tmp_path):
 
 def test_eval_policy_cli_small(capsys, trained_checkpoint):
     assert main(["eval-policy", str(trained_checkpoint / "policy.pt"), "--gaits", "trot",
-                 "--conditions", "nominal", "--random", "1", "--seconds", "1.5"]) == 0
+                 "--conditions", "nominal,randomised", "--random", "1", "--seconds", "1.5"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert out[-1].startswith("vel_err=") and "fall_rate=" in out[-1]
-    assert any(line.startswith("nominal   grid   trot") for line in out)
+    assert any(line.split()[:3] == ["nominal", "grid", "trot"] for line in out)
+    assert any(line.split()[:3] == ["randomised", "grid", "trot"] for line in out)
 
 
 def test_sigterm_stops_training_with_a_resumable_checkpoint(tmp_path):

@@ -13,7 +13,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("policy", help="a checkpoint file or training directory, 'controller', "
                                        "or 'learned' (the shipped checkpoint)")
     parser.add_argument("--conditions", default="nominal,pushes",
-                        help="comma list of nominal, pushes (pushes + friction 0.6-1.4)")
+                        help="comma list of nominal, pushes (pushes + friction 0.6-1.4), randomised "
+                             "(friction, mass, CoM, kp and kd as the shipped policy was trained)")
     parser.add_argument("--gaits", default="trot,pace,bound", help="comma list of gaits")
     parser.add_argument("--random", type=int, default=15, help="random omegas besides the grid")
     parser.add_argument("--seconds", type=float, default=10.0)

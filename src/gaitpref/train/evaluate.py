@@ -20,6 +20,9 @@ CONDITIONS: dict[str, EnvConfig] = {
     "nominal": EnvConfig(episode_seconds=1e9),
     "pushes": EnvConfig(episode_seconds=1e9, push_interval_s=2.0, push_speed=0.3,
                         randomisation=Randomisation(friction_range=(0.6, 1.4))),
+    # not in the default run: the shipped policy's training randomisation, without pushes
+    "randomised": EnvConfig(episode_seconds=1e9, randomisation=Randomisation(
+        friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.8, 1.1), kd_range=(0.8, 1.4))),
 }
 
 
@@ -76,9 +79,10 @@ def table(results: list[Result], title: str = "") -> str:
     lines = []
     if title:
         lines.append(title)
-    lines.append(f"{'condition':<9} {'set':<6} {'gait':<5} {'n':>3} {'vel_err':>8} {'pitch_err':>9} "
-                 f"{'gait_match':>10} {'fall_rate':>9}")
     conditions = list(dict.fromkeys(r.condition for r in results))
+    w = max([9, *map(len, conditions)])
+    lines.append(f"{'condition':<{w}} {'set':<6} {'gait':<5} {'n':>3} {'vel_err':>8} {'pitch_err':>9} "
+                 f"{'gait_match':>10} {'fall_rate':>9}")
     for cond in conditions:
         for subset in ("grid", "random", "all"):
             for gait in (*GAITS, "all"):
@@ -87,7 +91,7 @@ def table(results: list[Result], title: str = "") -> str:
                 if not rows or (subset == "random" and gait != "all"):
                     continue
                 a = aggregate(rows)
-                lines.append(f"{cond:<9} {subset:<6} {gait:<5} {a['n']:>3d} {a['vel_err']:>8.3f} "
+                lines.append(f"{cond:<{w}} {subset:<6} {gait:<5} {a['n']:>3d} {a['vel_err']:>8.3f} "
                              f"{a['pitch_err']:>9.3f} {a['gait_match']:>10.3f} {a['fall_rate']:>9.3f}")
     return "\n".join(lines)
 
