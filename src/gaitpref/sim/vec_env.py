@@ -220,15 +220,21 @@ class PupperVecEnv:
         self.steps[pending] = 0
 
         obs = self.observe()
-        agreement = gait_agreement_features(obs["contacts"], obs["time"], _OWN_CLOCK)
-        rew = (self._reward(obs, actions, prev_action, agreement) if self.config.compute_reward
-               else np.zeros(self.num_envs))
+        # the reward's tracking features, also handed to learners in `info` (recording-only
+        # rollouts skip them: the record is scored afterwards)
+        tracking = {}
+        rew = np.zeros(self.num_envs)
+        if self.config.compute_reward:
+            tracking = {"forward_velocity": kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"]),
+                        "pitch": kin.pitch(obs["base_quat"]),
+                        "gait_agreement": gait_agreement_features(obs["contacts"], obs["time"], _OWN_CLOCK)}
+            rew = self._reward(obs, actions, prev_action, **tracking)
         fell = self.fallen(obs)
         terminated = fell | unstable
         truncated = (self.steps >= self.max_steps) & ~terminated
         rew[pending] = 0.0
         done = terminated | truncated
-        info = {"fell": fell, "unstable": unstable, "final": done, "gait_agreement": agreement}
+        info = {"fell": fell, "unstable": unstable, "final": done, **tracking}
         self._pending_reset |= done
         return obs, rew, terminated, truncated, info
 
@@ -277,13 +283,13 @@ class PupperVecEnv:
             "action": self.last_action.copy(), "torque": self.torque.copy(),
         }
 
-    def _reward(self, obs, actions, prev_action, agreement) -> np.ndarray:
+    def _reward(self, obs, actions, prev_action, forward_velocity, pitch, gait_agreement) -> np.ndarray:
         """r_omega for this step, with each gait's pattern on the env's own clock (shift 0)."""
         ang = obs["base_ang_vel"]
         feats = RewardFeatures(
-            forward_velocity=torch.as_tensor(kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"]))[:, None],
-            pitch=torch.as_tensor(kin.pitch(obs["base_quat"]))[:, None],
-            gait_agreement=torch.as_tensor(agreement)[:, None, :],
+            forward_velocity=torch.as_tensor(forward_velocity)[:, None],
+            pitch=torch.as_tensor(pitch)[:, None],
+            gait_agreement=torch.as_tensor(gait_agreement)[:, None, :],
             action_rate=torch.as_tensor(np.sum((actions - prev_action) ** 2, axis=1))[:, None],
             torque=torch.as_tensor(np.sum(self.torque ** 2, axis=1))[:, None],
             body_rate=torch.as_tensor(ang[:, 0] ** 2 + ang[:, 2] ** 2)[:, None],

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import zlib
 
-
 from gaitpref.study.metrics import normalised_regret, omega_metrics
 from gaitpref.study.tasks import StudyTask
 from gaitpref.task.omega import Omega

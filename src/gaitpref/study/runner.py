@@ -22,6 +22,7 @@ ROW_FIELDS = ("task", "method", "n", "seed", "omega_raw", "omega_deployed", "mse
               "mse_deployed", "mse_vel_pitch", "gait_correct", "vel_error", "pitch_error",
               "regret", "train_accuracy")
 
+
 @dataclass(frozen=True)
 class StudyConfig:
     methods: tuple[str, ...] = METHODS
@@ -51,8 +52,10 @@ class StudyConfig:
         if self.jobs < 1:
             raise ConfigError("--jobs must be at least 1")
 
+
 def cell_key(row: dict) -> tuple[str, str, int, int]:
     return (str(row["task"]), str(row["method"]), int(row["n"]), int(row["seed"]))
+
 
 def read_results(path: Path) -> list[dict]:
     if not path.exists():
@@ -60,6 +63,7 @@ def read_results(path: Path) -> list[dict]:
     with path.open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if r.get("regret") not in (None, "")]
     return rows
+
 
 def planned_groups(tasks: list[StudyTask], config: StudyConfig, done: set) -> list[tuple]:
     groups = []
@@ -70,6 +74,7 @@ def planned_groups(tasks: list[StudyTask], config: StudyConfig, done: set) -> li
                 if missing:
                     groups.append((task, n, seed, missing))
     return groups
+
 
 def run_study(tasks: list[StudyTask], config: StudyConfig, out_dir: Path,
               progress: bool = True) -> list[dict]:
@@ -94,6 +99,7 @@ def run_study(tasks: list[StudyTask], config: StudyConfig, out_dir: Path,
         bar.close()
     return rows
 
+
 def _rewrite(path: Path, rows: list[dict]) -> None:
     tmp = path.with_suffix(".csv.tmp")
     with tmp.open("w", newline="") as f:
@@ -102,6 +108,7 @@ def _rewrite(path: Path, rows: list[dict]) -> None:
         for row in rows:
             writer.writerow({k: row.get(k, "") for k in ROW_FIELDS})
     tmp.replace(path)
+
 
 def _execute(groups, config: StudyConfig):
     if config.jobs == 1:
@@ -115,11 +122,13 @@ def _execute(groups, config: StudyConfig):
         for future in as_completed(futures):
             yield future.result()
 
+
 def _init_worker(threads: int) -> None:
     import torch
 
     torch.set_num_threads(threads)
     os.environ["GAITPREF_SIM_THREADS"] = str(threads)
+
 
 class _NoBar:
     def update(self, n):
@@ -128,6 +137,7 @@ class _NoBar:
     def close(self):
         pass
 
+
 def _progress(total: int, enabled: bool):
     if not enabled:
         return _NoBar()
@@ -135,7 +145,10 @@ def _progress(total: int, enabled: bool):
 
     return tqdm(total=total, desc="study cells", unit="cell", dynamic_ncols=True)
 
+
 # one group ------------------------------------------------------------------------------------
+
+
 def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...],
               config: StudyConfig) -> list[dict]:
     from gaitpref.study import methods as study_methods

@@ -120,13 +120,13 @@ class PupperRslEnv(_RslVecEnv):
         e = self.config.env
         clipped = np.clip(u, -self.config.policy.action_clip, self.config.policy.action_clip)
         total = rew - e.residual_penalty * np.sum(clipped ** 2, axis=1) - e.fall_penalty * terminated
+        v, pitch = info["forward_velocity"], info["pitch"]
         if e.velocity_bonus:
-            v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
             total = total + e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
         commanded = info["gait_agreement"][np.arange(self.num_envs), np.argmax(self.omega[:, 2:5], axis=1)]
         if e.gait_bonus:
             total = total + e.gait_bonus * commanded
-        self.stats.add(obs, self.omega, self.env.steps, rew, terminated, truncated, commanded)
+        self.stats.add(v, pitch, commanded, self.omega, self.env.steps, rew, terminated, truncated)
 
         done = terminated | truncated
         ids = np.flatnonzero(done)
@@ -157,19 +157,18 @@ class EpisodeStats:
         self.vel_err = self.pitch_err = self.gait = self.reward = 0.0
         self.falls = self.episodes = 0
 
-    def add(self, obs, omega, steps, reward, terminated, truncated, gait_agreement) -> None:
+    def add(self, v, pitch, gait_agreement, omega, steps, reward, terminated, truncated) -> None:
+        """One step's forward velocity, pitch and commanded-gait agreement, (num_envs,) each."""
         settled = steps >= SETTLE_STEPS
         self.reward += float(np.sum(reward))
         self.falls += int(np.sum(terminated))
         self.episodes += int(np.sum(terminated | truncated))
         if not settled.any():
             return
-        v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
-        p = kin.pitch(obs["base_quat"])
         s = settled
         self.n += int(s.sum())
         self.vel_err += float(np.sum(np.abs(v - omega[:, 0])[s]))
-        self.pitch_err += float(np.sum(np.abs(p - omega[:, 1])[s]))
+        self.pitch_err += float(np.sum(np.abs(pitch - omega[:, 1])[s]))
         self.gait += float(np.sum(gait_agreement[s]))
 
     def pop(self, env_steps: int) -> dict[str, float]:
