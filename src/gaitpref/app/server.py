@@ -51,7 +51,7 @@ class Settings:
     data_dir: Path
     db_path: Path | None = None
     backend: str = "offline"
-    policy: str = "controller"
+    policy: str = "learned"  # the shipped PPO policy (`serve --policy controller` for the gait controller)
     seconds: float = 10.0
     videos: bool = True
     study: Path | None = None

@@ -31,8 +31,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "user data directory)")
     parser.add_argument("--backend", choices=("offline", "openai", "random"), default="offline",
                         help="candidate generator (default offline: the embedded prior)")
-    parser.add_argument("--policy", choices=("controller", "learned"), default="controller",
-                        help="policy that plays each omega (default controller)")
+    parser.add_argument("--policy", choices=("controller", "learned"), default="learned",
+                        help="policy that plays each omega (default learned: the shipped PPO policy, which meets the full-grid contract)")
     parser.add_argument("--seconds", type=float, default=10.0,
                         help="length of each rollout in seconds (default 10)")
     parser.add_argument("--no-videos", action="store_true",
