@@ -13,7 +13,23 @@ CLI = [sys.executable, "-m", "gaitpref.cli.main"]
 def test_default_tasks_are_the_papers_five():
     tasks = load_tasks()
     assert [t.name for t in tasks] == ["happy", "sad", "scared", "angry", "excited"]
+    assert load_tasks("paper") == tasks
     assert all(t.omega.is_deployed() for t in tasks)
+
+
+def test_development_benchmark_covers_the_task_space_and_is_not_in_the_library():
+    from gaitpref.language.library import load_library, normalise_text
+
+    dev = load_tasks("dev")
+    assert len(dev) >= 20 and all(t.omega.is_deployed() for t in dev)
+    assert {t.omega.gait for t in dev} == {"trot", "pace", "bound"}
+    assert min(sum(t.omega.gait == g for t in dev) for g in ("trot", "pace", "bound")) >= 5
+    for sign in (-1, 1):
+        assert sum(sign * t.omega.velocity > 0 for t in dev) >= 5
+        assert sum(sign * t.omega.pitch > 0 for t in dev) >= 5
+    library = {normalise_text(b.description) for b in load_library().entries}
+    assert not [t.description for t in dev if normalise_text(t.description) in library]
+    assert not {t.name for t in dev} & {t.name for t in load_tasks("paper")}
 
 
 @pytest.mark.parametrize("entry,fragment", [

@@ -17,7 +17,9 @@ def _int_list(text: str) -> tuple[int, ...]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tasks", type=Path, default=None, help="tasks TOML (default: the paper's five)")
+    parser.add_argument("--tasks", default="paper",
+                        help="'paper' (the paper's five, default), 'dev' (the 26-task development "
+                             "benchmark) or a tasks TOML file")
     parser.add_argument("--methods", default="lgpl,pl,l2r,lpl,top1")
     parser.add_argument("--n", type=_int_list, default=(4, 8, 12), help="ranked trajectories, e.g. 4,8,12")
     parser.add_argument("--seeds", type=int, default=5)

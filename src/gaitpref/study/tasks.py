@@ -1,5 +1,9 @@
 """Study task files: `[[task]]` entries with name, description and the expert's omega*.
-Everything is validated before any work starts; errors name the entry."""
+Everything is validated before any work starts; errors name the entry.
+
+Two sets ship with the package, selectable by name: "paper" (tasks.toml, the paper's five
+emotive behaviours, the default) and "dev" (dev_tasks.toml, the 26-task development
+benchmark of issue 14). Any other value is a path to a tasks file."""
 
 from __future__ import annotations
 
@@ -19,12 +23,28 @@ class StudyTask:
     omega: Omega
 
 
+TASK_SETS = {"paper": "tasks.toml", "dev": "dev_tasks.toml"}
+
+
+def task_set_path(name: str) -> Path:
+    return Path(str(resources.files("gaitpref.study").joinpath(TASK_SETS[name])))
+
+
 def default_tasks_path() -> Path:
-    return Path(str(resources.files("gaitpref.study").joinpath("tasks.toml")))
+    return task_set_path("paper")
 
 
-def load_tasks(path: Path | None = None) -> list[StudyTask]:
-    path = Path(path) if path else default_tasks_path()
+def resolve_tasks(value: str | Path | None) -> Path:
+    """A built-in set's name ("paper", "dev") or a path to a tasks file."""
+    if value is None:
+        return default_tasks_path()
+    if isinstance(value, str) and value in TASK_SETS:
+        return task_set_path(value)
+    return Path(value)
+
+
+def load_tasks(path: str | Path | None = None) -> list[StudyTask]:
+    path = resolve_tasks(path)
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
