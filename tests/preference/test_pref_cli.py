@@ -20,7 +20,8 @@ def test_learn_happy_path_text_json_and_rollout_out(small_dirs, tmp_path):
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     for fragment in ("learned omega (raw)", "deployed omega", "uncertainty", "loss",
-                     "training pairwise accuracy", "segment comparisons"):
+                     "training pairwise accuracy", "segment comparisons", "gait: most likely a ",
+                     "as a trot", "as a pace", "as a bound"):
         assert fragment in out
 
     dest = tmp_path / "deployed"
@@ -33,6 +34,11 @@ def test_learn_happy_path_text_json_and_rollout_out(small_dirs, tmp_path):
     assert data["ranking"] == "0,3,1,2" and data["config"]["segments"]["k"] == 40
     assert 0 <= data["accuracy"] <= 1 and set(data["uncertainty"]) == {
         "velocity", "pitch", "trot", "pace", "bound"}
+    probs = data["gait_probabilities"]
+    assert set(probs) == {"trot", "pace", "bound"} and abs(sum(probs.values()) - 1) < 1e-9
+    assert data["gait"] == max(probs, key=probs.get) and data["gait_belief"].startswith(
+        f"most likely a {data['gait']}, ")
+    assert data["omega"][2:] == [probs["trot"], probs["pace"], probs["bound"]]
     record = load_record(dest)
     assert len(record["time"]) == 100
     assert np.allclose(record["omega"], data["omega_deployed"])

@@ -4,100 +4,166 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from gaitpref.errors import ConfigError, RankingError, TrajectoryError
-from gaitpref.preference.learner import (LearnConfig, PreferenceObjective, features_from_records,
-                                         laplace_uncertainty, learn, omega_from_z)
-from gaitpref.preference.ranking import parse_ranking
-from gaitpref.preference.segments import SegmentComparisons, SegmentSpec
-from gaitpref.task.omega import LOWER, UPPER
+from gaitpref.preference.learner import LearnConfig, features_from_records, fit_sets, learn
+from gaitpref.preference.objective import Objective, RankingData
+from gaitpref.preference.posterior import (describe_gait_belief, gait_prior, gait_probabilities,
+                                           laplace_sd, log_evidence)
+from gaitpref.preference.ranking import RankedSet, parse_ranking
+from gaitpref.preference.segments import SegmentSpec
+from gaitpref.task.omega import GAITS, LOWER, UPPER
+from gaitpref.task.reward import reward
 
 RANKING = "2,0=1,3"
-
-
-def _objective(records, spec, config=None, ranking=RANKING, seed=0):
-    config = config or LearnConfig(segments=spec)
-    features, candidates, length = features_from_records(records)
-    r = parse_ranking(ranking, len(records))
-    pairs, targets = r.pair_arrays()
-    comps = SegmentComparisons.build(pairs, targets, length, spec, seed)
-    return PreferenceObjective(features, comps, torch.as_tensor(candidates.mean(0)), config)
-
-
 SPECS = [SegmentSpec(k=50, stride=10), SegmentSpec(k=50, mode="random", samples=32),
          SegmentSpec(k=50, mode="all", max_batch=25_000)]  # "all": 100^2 per pair, 6 batches
 
 
+def _objective(records, spec, likelihood="bt", ranking=RANKING, sets=None, tau=0.3):
+    """The objective of all three gaits at one temperature, as `fit_sets` builds it."""
+    features, candidates, length = features_from_records(records)
+    sets = sets or [RankedSet.whole(parse_ranking(ranking, len(records)))]
+    data = RankingData(sets, len(records), length, spec, seed=0)
+    return Objective(features, data, range(3), candidates[:, :2].mean(0), (0.29, 0.17),
+                     likelihood, tau), features, data
+
+
+def _reference_energy(obj, features, data, x, likelihood, tau=0.3):
+    """The same E written out plainly, one autograd graph: the check on the fused code."""
+    omegas = torch.cat([x, torch.eye(3, dtype=torch.float64)], dim=1)
+    per_step = reward(features, omegas[:, None, :])  # (3, n, T)
+    starts, k = data.comparisons.starts, data.comparisons.spec.k
+    u = torch.stack([per_step[..., s:s + k].mean(-1) for s in starts.tolist()], dim=-1) / tau
+    if likelihood == "bt":
+        total, count = 0.0, 0
+        for batch in data.comparisons.batches():
+            d, y = data.comparisons.differences(u, batch)
+            total = total + (F.softplus(d) - y * d).flatten(1).sum(1)
+            count += d[0].numel()
+        nll = total * data.n_eff / count
+    else:
+        nll = torch.zeros(3, dtype=torch.float64)
+        for s in data.sets:
+            groups = [[s.indices[i] for i in g] for g in s.ranking.groups]
+            for k_, group in enumerate(groups):
+                risk = [i for g in groups[k_:] for i in g]
+                lse = torch.logsumexp(u[:, risk, :], dim=1)  # (3, S)
+                nll = nll + (len(group) * lse - u[:, group, :].sum(1)).mean(-1)
+    prior = 0.5 * (((x - obj.prior_mean) ** 2) * obj.prior_precision).sum(-1)
+    return nll + prior
+
+
+@pytest.mark.parametrize("likelihood", ["bt", "pl"])
 @pytest.mark.parametrize("spec", SPECS, ids=["grid", "random", "all-batched"])
-def test_fused_gradient_matches_autograd_and_finite_differences(small_records, spec):
-    obj = _objective(small_records, spec)
-    z = torch.tensor([0.4, -0.3, 0.2, -0.5, 0.7], dtype=torch.float64)
-    value, grad = obj.value_and_grad_z(z)
-    # the same loss through plain autograd (one graph)
-    zr = z.clone().requires_grad_(True)
-    loss = obj.loss(omega_from_z(zr))
-    (auto,) = torch.autograd.grad(loss, zr)
-    assert value == pytest.approx(float(loss.detach()), rel=1e-12, abs=1e-12)
-    assert torch.allclose(grad, auto, rtol=1e-9, atol=1e-12)
-    # central finite differences in z
+def test_energy_and_gradient_match_a_plain_implementation(small_records, spec, likelihood):
+    obj, features, data = _objective(small_records, spec, likelihood)
+    x = torch.tensor([[0.2, -0.1], [-0.3, 0.15], [0.05, 0.25]], dtype=torch.float64)
+    values, grad = obj.value_and_grad(x)
+    xr = x.clone().requires_grad_(True)
+    ref = _reference_energy(obj, features, data, xr, likelihood)
+    (ref_grad,) = torch.autograd.grad(ref.sum(), xr)
+    assert torch.allclose(values, ref.detach(), rtol=1e-10, atol=1e-12)
+    assert torch.allclose(grad, ref_grad, rtol=1e-8, atol=1e-11)
+    # and central finite differences of the value
     h = 1e-6
-    fd = torch.zeros(5, dtype=torch.float64)
-    for c in range(5):
-        e = torch.zeros(5, dtype=torch.float64)
-        e[c] = h
-        fd[c] = (obj.value_and_grad_z(z + e)[0] - obj.value_and_grad_z(z - e)[0]) / (2 * h)
-    assert torch.allclose(grad, fd, rtol=1e-5, atol=1e-8)
+    for c in range(2):
+        e = torch.zeros_like(x)
+        e[:, c] = h
+        fd = (obj.value_and_grad(x + e)[0] - obj.value_and_grad(x - e)[0]) / (2 * h)
+        assert torch.allclose(grad[:, c], fd, rtol=1e-5, atol=1e-8)
 
 
-def test_loss_gradient_in_omega_by_finite_differences(small_records):
-    obj = _objective(small_records, SPECS[0])
-    omega = torch.tensor([0.1, 0.05, 0.6, 0.3, 0.2], dtype=torch.float64)
-    assert torch.autograd.gradcheck(lambda w: obj.loss(w), (omega.clone().requires_grad_(True),),
-                                    eps=1e-6, atol=1e-7)
+@pytest.mark.parametrize("likelihood", ["bt", "pl"])
+def test_hessian_matches_autograd(small_records, likelihood):
+    obj, features, data = _objective(small_records, SPECS[0], likelihood)
+    x = torch.tensor([[0.2, -0.1], [-0.3, 0.15], [0.05, 0.25]], dtype=torch.float64)
+    hess = obj.hessian(x)
+    for g in range(3):
+        def row(xg, g=g):
+            full = x.clone()
+            full = torch.cat([full[:g], xg[None], full[g + 1:]])
+            return _reference_energy(obj, features, data, full, likelihood)[g]
+        want = torch.autograd.functional.hessian(row, x[g])
+        assert torch.allclose(hess[g], want, rtol=1e-6, atol=1e-8)
 
 
-def test_batched_hessian_equals_single_graph_hessian(small_records):
-    batched = _objective(small_records, SegmentSpec(k=50, mode="all", max_batch=25_000))
-    assert len(batched.comparisons.batches()) > 1
-    omega = torch.tensor([0.1, 0.05, 0.6, 0.3, 0.2], dtype=torch.float64)
-    want = torch.autograd.functional.hessian(lambda w: batched.loss(w), omega)
-    assert torch.allclose(batched.hessian(omega), want, rtol=1e-9, atol=1e-12)
+def test_tied_and_multi_round_rankings_enter_both_likelihoods(small_records):
+    # round one ranks 0..3; round two ranks rollout 2 (round one's best) against 1 and 3
+    sets = [RankedSet.whole(parse_ranking("2,0,1,3", 4)), RankedSet((2, 1, 3), parse_ranking("0,1=2", 3))]
+    for likelihood in ("bt", "pl"):
+        obj, features, data = _objective(small_records, SPECS[0], likelihood, sets=sets)
+        assert data.n_eff == 3 + 2 and data.pairs.shape == (6 + 3, 2)
+        x = torch.tensor([[0.1, 0.0], [0.2, 0.1], [-0.1, 0.2]], dtype=torch.float64)
+        assert torch.allclose(obj.value_and_grad(x)[0], _reference_energy(obj, features, data, x, likelihood))
 
 
-def test_laplace_uncertainty():
-    h = torch.diag(torch.tensor([4.0, 100.0, 1.0, 0.25, 1e-30], dtype=torch.float64))
-    unc = laplace_uncertainty(h)
-    assert unc[:4] == pytest.approx((0.5, 0.1, 1.0, 2.0))
-    assert math.isinf(unc[4])
+def test_laplace_evidence_of_a_gaussian_is_exact():
+    # E(x) = 1/2 (x - m)^T A (x - m) + c  ->  log int exp(-E) = -c + log(2 pi) - 1/2 log det A
+    a = torch.tensor([[[4.0, 1.0], [1.0, 2.0]], [[9.0, 0.0], [0.0, 0.5]]], dtype=torch.float64)
+    c = torch.tensor([0.3, -1.2], dtype=torch.float64)
+    exact = -c - 0.5 * torch.logdet(a)  # the log(2 pi) is common to both
+    assert torch.allclose(log_evidence(c, a), exact)
 
 
-def test_fit_returns_a_deployable_result(small_records):
+def test_gait_probabilities_agree_with_numerical_integration(small_records):
+    """Laplace's P(gait) against the evidence integrated on a fine grid over the box."""
+    obj, features, data = _objective(small_records, SPECS[0], "bt", ranking="0,2,3,1")
+    v = torch.linspace(LOWER[0], UPPER[0], 81, dtype=torch.float64)
+    p = torch.linspace(LOWER[1], UPPER[1], 61, dtype=torch.float64)
+    grid = torch.stack(torch.meshgrid(v, p, indexing="ij"), dim=-1).reshape(-1, 2)
+    energies = torch.stack([obj.value_and_grad(torch.stack([xy, xy, xy]))[0] for xy in grid])  # (V*P, 3)
+    cell = float((v[1] - v[0]) * (p[1] - p[0]))
+    log_z = torch.logsumexp(-energies, dim=0) + math.log(cell)
+    quadrature = torch.softmax(log_z, dim=0).numpy()
+    result = fit_sets(features, data.sets, features_from_records(small_records)[1],
+                      LearnConfig(segments=SPECS[0], temperatures=(0.3,),
+                                  gait_prior_count=1e9))  # ~uniform gait prior: evidence only
+    assert np.allclose(result.gait_probabilities, quadrature, atol=0.05)
+
+
+def test_fit_returns_a_deployable_result_with_gait_probabilities(small_records):
     result = learn(small_records, parse_ranking(RANKING, 4))
-    assert result.deployed == result.omega.deployed() and result.deployed.is_deployed()
+    probs = np.array(result.gait_probabilities)
+    assert probs.sum() == pytest.approx(1.0) and np.all(probs >= 0)
+    assert result.deployed.is_deployed() and result.deployed.gait == GAITS[int(np.argmax(probs))]
+    assert np.allclose(result.omega.gait_weights, probs) and result.omega.deployed() == result.deployed
+    best = result.gait_fits[GAITS.index(result.deployed.gait)]
+    assert (best.velocity, best.pitch) == pytest.approx((result.deployed.velocity, result.deployed.pitch))
     assert result.n_pairs == 6 and result.length == 150
-    assert result.n_comparisons == 6 * 10 ** 2  # (150 - 50) / 10 starts, squared, per pair
+    assert result.n_comparisons == 6 * 4 ** 2  # (150 - 50) / 25 starts, squared, per pair
     assert 0 <= result.accuracy <= 1 and 0 <= result.segment_accuracy <= 1
     assert math.isfinite(result.loss) and result.loss >= result.data_loss > 0
-    assert len(result.uncertainty) == 5 and all(u > 0 for u in result.uncertainty)
+    assert len(result.uncertainty) == 5 and all(u > 0 for u in result.uncertainty[:2])
     assert result.converged
     d = result.to_dict()
     assert d["gait"] == result.deployed.gait and set(d["uncertainty"]) == {
         "velocity", "pitch", "trot", "pace", "bound"}
-    # L-BFGS and Adam reach the same (convex) optimum
-    adam = learn(small_records, parse_ranking(RANKING, 4),
-                 LearnConfig(optimizer="adam", max_iter=3000, lr=0.05))
-    assert np.allclose(adam.omega.to_array(), result.omega.to_array(), atol=2e-3)
+    assert set(d["gait_probabilities"]) == set(GAITS) and d["gait_belief"].startswith("most likely a ")
+    # the fit is a minimum: each gait's gradient vanishes (or points out of the box)
+    default = LearnConfig()
+    obj, _, _ = _objective(small_records, default.segments, tau=default.temperatures[0])
+    x = torch.tensor([[f.velocity, f.pitch] for f in result.gait_fits], dtype=torch.float64)
+    _, grad = obj.value_and_grad(x)
+    at_lower = x <= torch.as_tensor(LOWER[:2]) + 1e-9
+    at_upper = x >= torch.as_tensor(UPPER[:2]) - 1e-9
+    free = ~(at_lower | at_upper)
+    assert torch.all(grad[free].abs() < 1e-5)
+    assert torch.all(grad[at_lower] >= -1e-5) and torch.all(grad[at_upper] <= 1e-5)
 
 
-def test_deterministic_given_seed(small_records):
+def test_bt_and_pl_fit_alike_and_deterministically(small_records):
     ranking = parse_ranking("3,1,0,2", 4)
     config = LearnConfig(segments=SegmentSpec(k=50, mode="random", samples=32), seed=7)
     a = learn(small_records, ranking, config)
     b = learn(small_records, ranking, config)
-    assert a.omega == b.omega and a.loss == b.loss and a.uncertainty == b.uncertainty
+    assert a.omega == b.omega and a.loss == b.loss and a.gait_probabilities == b.gait_probabilities
     c = learn(small_records, ranking, replace(config, seed=8))
     assert c.omega != a.omega  # another random subsample of segment pairs
     assert np.allclose(c.omega.to_array()[:2], a.omega.to_array()[:2], atol=0.05)
+    pl = learn(small_records, ranking, LearnConfig(likelihood="pl"))
+    assert pl.deployed.gait == learn(small_records, ranking).deployed.gait
 
 
 def test_grid_matches_exhaustive(small_records):
@@ -107,20 +173,30 @@ def test_grid_matches_exhaustive(small_records):
     assert np.allclose(grid.omega.to_array(), full.omega.to_array(), atol=5e-3)
 
 
-def test_bounds_are_respected():
-    z = torch.tensor([[-1e3] * 5, [1e3] * 5, [40.0, -40.0, 0.0, 37.0, -37.0]], dtype=torch.float64)
-    omega = omega_from_z(z)
-    assert torch.all(omega >= torch.as_tensor(LOWER)) and torch.all(omega <= torch.as_tensor(UPPER))
-
-
 @pytest.mark.parametrize("ranking", ["0,1,2,3", "3,2,1,0", "2,0=1,3", "1,3,0,2"])
-def test_fits_stay_in_bounds_even_unregularised(small_records, ranking):
-    # without a prior, noise-free rankings are separable: the fit runs to the box's edge
-    config = LearnConfig(prior_weight=0.0, gait_prior_weight=0.0, temperature=0.03, max_iter=300)
-    for optimizer in ("lbfgs", "adam"):
-        result = learn(small_records, parse_ranking(ranking, 4), replace(config, optimizer=optimizer))
+def test_fits_stay_in_bounds_even_barely_regularised(small_records, ranking):
+    # a wide prior and a sharp temperature: separable rankings push the fit to the box's edge
+    config = LearnConfig(velocity_prior_sd=100.0, pitch_prior_sd=100.0, temperatures=(0.03,))
+    for likelihood in ("bt", "pl"):
+        result = learn(small_records, parse_ranking(ranking, 4), replace(config, likelihood=likelihood))
         raw = result.omega.to_array()
         assert np.all(raw >= LOWER) and np.all(raw <= UPPER) and np.all(np.isfinite(raw))
+        assert all(LOWER[0] <= f.velocity <= UPPER[0] and LOWER[1] <= f.pitch <= UPPER[1]
+                   for f in result.gait_fits)
+
+
+def test_posterior_pieces():
+    cands = np.array([[0, 0, 1, 0, 0], [0, 0, 1, 0, 0], [0, 0, 0, 0, 1]], dtype=float)
+    assert gait_prior(cands, 1.0) == pytest.approx([3 / 6, 1 / 6, 2 / 6])
+    assert gait_prior(cands, 0.0) == pytest.approx([2 / 3, 0, 1 / 3])
+    assert gait_probabilities(np.log([0.5, 0.25, 0.25]), [0.0, 0.0, math.log(2)]) == pytest.approx(
+        [0.4, 0.2, 0.4])
+    h = torch.diag(torch.tensor([4.0, 100.0, 1e-30], dtype=torch.float64))
+    sd = laplace_sd(h)
+    assert sd[:2] == pytest.approx((0.5, 0.1)) and math.isinf(sd[2])
+    assert describe_gait_belief([0.8, 0.15, 0.05]) == "most likely a trot, 80 % (else a pace, 15 %)"
+    assert describe_gait_belief([0.02, 0.03, 0.95]) == "most likely a bound, 95 %"
+    assert describe_gait_belief([0.0001, 0.9998, 0.0001]) == "most likely a pace, over 99 %"
 
 
 def test_mismatched_inputs(small_records):
@@ -134,6 +210,10 @@ def test_mismatched_inputs(small_records):
         features_from_records(small_records[:1])
     with pytest.raises(ConfigError, match="shorter than"):
         learn(small_records[:2], parse_ranking("0,1", 2), LearnConfig(segments=SegmentSpec(k=150)))
+    with pytest.raises(RankingError, match="distinct"):
+        RankedSet((0, 0), parse_ranking("0,1", 2))
+    with pytest.raises(RankingError, match="3 rollout indices"):
+        RankedSet((0, 1, 2), parse_ranking("0,1", 2))
 
 
 def test_different_lengths_are_truncated_to_the_shortest(small_records):
@@ -143,8 +223,31 @@ def test_different_lengths_are_truncated_to_the_shortest(small_records):
     assert result.length == 120
 
 
-@pytest.mark.parametrize("kwargs", [dict(temperature=0), dict(prior_weight=-1),
-                                    dict(optimizer="sgd"), dict(max_iter=0)])
+@pytest.mark.parametrize("kwargs", [dict(temperatures=(0,)), dict(temperatures=()), dict(velocity_prior_sd=-1),
+                                    dict(likelihood="probit"), dict(max_iter=0),
+                                    dict(gait_prior_count=-0.5)])
 def test_bad_configs(kwargs):
     with pytest.raises(ConfigError):
         LearnConfig(**kwargs)
+
+
+def test_the_evidence_weighs_how_consistent_the_person_was(small_records):
+    from gaitpref.preference.oracle import OracleUser
+    from gaitpref.task.omega import Omega
+
+    oracle = OracleUser(Omega.make(0.2, 0.05, "trot"))
+    consistent = oracle.rank(small_records)
+    reversed_ = parse_ranking(",".join(map(str, reversed(consistent.order))), 4)
+    config = LearnConfig(temperatures=(0.1, 0.3, 1.0))
+    sharp = learn(small_records, consistent, config)
+    soft = learn(small_records, reversed_, config)
+    for result in (sharp, soft):
+        assert len(result.temperature_probabilities) == 3
+        assert sum(result.temperature_probabilities) == pytest.approx(1.0)
+        assert sum(result.gait_probabilities) == pytest.approx(1.0)
+    # an oracle's own ranking is best explained by a sharp chooser; its reverse (every pair
+    # against the returns of omega* yet explicable by another omega) by a softer one
+    assert np.argmax(sharp.temperature_probabilities) < np.argmax(soft.temperature_probabilities) \
+        or sharp.temperature_probabilities[0] > soft.temperature_probabilities[0]
+    one = learn(small_records, consistent, LearnConfig(temperatures=(0.3,)))
+    assert one.temperature_probabilities == (1.0,)

@@ -55,13 +55,28 @@ def test_batches_cover_every_segment_pair_once():
     comps = _comparisons(5, 20, spec)  # 15 starts: 225 per pair, one pair per batch
     returns = torch.randn(5, len(comps.starts), dtype=torch.float64)
     total = 0
-    for diff, y in comps.iter_differences(returns):
+    for batch in comps.batches():
+        diff, y = comps.differences(returns, batch)
         assert diff.numel() <= 300 and diff.shape[1:] == (15, 15)
         total += diff.numel()
     assert total == comps.count == 10 * 225
     d, _ = comps.differences(returns, slice(0, 1))
     i, j = comps.pairs[0].tolist()
     assert torch.allclose(d[0, 3, 7], returns[i, 3] - returns[j, 7])
+
+
+@pytest.mark.parametrize("spec", [SegmentSpec(k=5, stride=3), SegmentSpec(k=5, mode="random", samples=7)],
+                         ids=["grid", "random"])
+def test_adjoint_is_the_transpose_of_differences(spec):
+    # <g, D(R)> = <D^T(g), R> for every batch, with a leading hypothesis dimension
+    comps = _comparisons(5, 30, spec)
+    returns = torch.randn(3, 5, len(comps.starts), dtype=torch.float64)
+    for batch in comps.batches():
+        diff, _ = comps.differences(returns, batch)
+        g = torch.randn_like(diff)
+        back = torch.zeros_like(returns)
+        comps.add_adjoint(g, batch, back)
+        assert torch.allclose((g * diff).sum(), (back * returns).sum())
 
 
 def test_random_mode_is_seeded():

@@ -2,8 +2,9 @@
 
 Real rollouts (the gait controller, T = 500 steps = 10 s each) are generated once at the
 start and not timed; each timed fit goes from the records of the ranked rollouts to the
-learned omega (reward features, segment comparisons, optimisation, Laplace uncertainty).
-The last line is `learn_seconds_n12=<median>`.
+learned omega (reward features, segment comparisons, the three gaits' fits in one batched
+L-BFGS-B run, their Laplace evidence and P(gait)). The last line is
+`learn_seconds_n12=<median>`.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"n={n} T={result.length} k={args.k} pairs={result.n_pairs} "
               f"segment_comparisons={result.n_comparisons} iterations={result.iterations} "
               f"evaluations={result.evaluations} median={median:.3f}s "
-              f"min={min(times):.3f}s max={max(times):.3f}s")
+              f"min={min(times):.3f}s max={max(times):.3f}s gait: {result.gait_belief}")
     if last is not None and 12 in sizes:
         print(f"learn_seconds_n12={last:.4f}")
     elif last is not None:

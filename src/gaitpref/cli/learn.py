@@ -3,6 +3,9 @@
     gaitpref learn --rollouts out/a out/b out/c out/d --ranking 2,0=1,3 [--k 50] [--json]
                    [--rollout-out DIR] [--seed S]
 
+The gait is learned as what the policy runs, one gait: the output says how sure the fit is
+("gait: most likely a trot, 80 %"), and --json carries gait_probabilities and gait_belief.
+
 The ranking lists the rollouts by their position in --rollouts (0-based), best first; '='
 joins rollouts the user found equally good. Each rollout directory is what `gaitpref rollout`
 or `write_rollout` writes (trajectory.npz; its omega is the candidate the prior is centred on).
@@ -29,13 +32,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(T-k)^2 per pair (slow), or --samples random pairs per pair")
     parser.add_argument("--stride", type=int, default=10, help="grid: step between segment starts")
     parser.add_argument("--samples", type=int, default=64, help="random: segment pairs per pair")
-    parser.add_argument("--temperature", type=float, default=None,
-                        help="Bradley-Terry temperature (default 0.3)")
-    parser.add_argument("--prior-weight", type=float, default=None,
-                        help="prior toward the candidates' mean velocity and pitch (default 0.3)")
-    parser.add_argument("--gait-prior-weight", type=float, default=None,
-                        help="prior toward the candidates' gait mix (default 0.1)")
-    parser.add_argument("--optimizer", choices=["lbfgs", "adam"], default="lbfgs")
+    parser.add_argument("--likelihood", choices=["bt", "pl"], default=None,
+                        help="bt: Bradley-Terry over segment pairs (default); pl: Plackett-Luce")
+    parser.add_argument("--temperature", default=None, metavar="TAU[,TAU...]",
+                        help="Bradley-Terry temperature(s); several are weighed by their evidence")
+    parser.add_argument("--velocity-prior-sd", type=float, default=None,
+                        help="prior sd around the candidates' mean velocity, m/s (default 0.29)")
+    parser.add_argument("--pitch-prior-sd", type=float, default=None,
+                        help="prior sd around the candidates' mean pitch, rad (default 0.17)")
+    parser.add_argument("--gait-prior-count", type=float, default=None,
+                        help="pseudo-count added to each gait's number of candidates (default 1)")
     parser.add_argument("--seed", type=int, default=0, help="seed (random segments, rollout)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--rollout-out", type=Path, default=None, metavar="DIR",
@@ -58,14 +64,18 @@ def _config(args: argparse.Namespace):
         if value < 1:
             raise ConfigError(f"--{name} must be a positive integer, got {value}")
     config = LearnConfig(segments=SegmentSpec(k=args.k, mode=args.segments, stride=args.stride,
-                                              samples=args.samples),
-                         optimizer=args.optimizer, seed=args.seed)
+                                              samples=args.samples), seed=args.seed)
     overrides = {}
-    for flag, field in (("temperature", "temperature"), ("prior_weight", "prior_weight"),
-                        ("gait_prior_weight", "gait_prior_weight")):
-        value = getattr(args, flag)
+    for field in ("likelihood", "velocity_prior_sd", "pitch_prior_sd", "gait_prior_count"):
+        value = getattr(args, field)
         if value is not None:
             overrides[field] = value
+    if args.temperature is not None:
+        try:
+            overrides["temperatures"] = tuple(float(t) for t in args.temperature.split(",") if t.strip())
+        except ValueError:
+            raise ConfigError(f"--temperature must be numbers separated by commas, got "
+                              f"{args.temperature!r}") from None
     return replace(config, **overrides) if overrides else config
 
 
@@ -120,19 +130,26 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         out = result.to_dict()
         out["uncertainty"] = {k: _finite(v) for k, v in out["uncertainty"].items()}
+        for g in out["gait_fits"]:
+            g.update(velocity_sd=_finite(g["velocity_sd"]), pitch_sd=_finite(g["pitch_sd"]))
         out.update(rollouts=names, ranking=str(ranking), truncated_to=length if truncated else None,
                    rollout_out=None if args.rollout_out is None else str(args.rollout_out),
                    rollout_summary=rollout_summary)
         print(json.dumps(out, indent=2))
         return 0
 
-    from gaitpref.task.omega import COMPONENTS
+    from gaitpref.task.omega import COMPONENTS, GAITS
 
     raw = result.omega
-    print("learned omega (raw):  " + "  ".join(f"{c}={v:.4f}" for c, v in zip(COMPONENTS, raw.as_tuple())))
+    print(f"gait: {result.gait_belief}")
     print(f"deployed omega:       {result.deployed}  ({result.deployed.describe()})")
+    print("learned omega (raw):  " + "  ".join(f"{c}={v:.4f}" for c, v in zip(COMPONENTS, raw.as_tuple()))
+          + "  (gait weights: P(gait | ranking))")
     print("uncertainty (Laplace sd): " + "  ".join(
-        f"{c}={'inf' if not math.isfinite(u) else f'{u:.3f}'}" for c, u in zip(COMPONENTS, result.uncertainty)))
+        f"{c}={'inf' if not math.isfinite(u) else f'{u:.3f}'}" for c, u in zip(COMPONENTS, result.uncertainty[:2])))
+    for g in result.gait_fits:
+        print(f"  as a {g.gait:<5}: velocity {g.velocity:+.3f} m/s, pitch {g.pitch:+.3f} rad, "
+              f"P {result.gait_probabilities[GAITS.index(g.gait)]:.3f}")
     acc = "n/a (all tied)" if result.accuracy is None else f"{result.accuracy:.3f}"
     print(f"loss {result.loss:.4f} (data {result.data_loss:.4f}); training pairwise accuracy {acc}; "
           f"segment accuracy {result.segment_accuracy:.3f}")

@@ -91,6 +91,33 @@ class Ranking:
         return ",".join("=".join(str(i) for i in g) for g in self.groups)
 
 
+@dataclass(frozen=True)
+class RankedSet:
+    """A ranking of some of the rollouts one fit learns from: ranking index k is rollout
+    `indices[k]`. A refinement round ranks its new rollouts together with one already seen,
+    so the rounds' rankings share rollouts and are learned from together."""
+
+    indices: tuple[int, ...]
+    ranking: Ranking
+
+    def __post_init__(self) -> None:
+        if len(self.indices) != self.ranking.n:
+            raise RankingError(f"the ranking names {self.ranking.n} rollouts but {len(self.indices)} "
+                               "rollout indices were given")
+        if len(set(self.indices)) != len(self.indices) or min(self.indices) < 0:
+            raise RankingError(f"rollout indices {list(self.indices)} must be distinct and non-negative")
+
+    @classmethod
+    def whole(cls, ranking: Ranking) -> "RankedSet":
+        """The ranking of all rollouts, in their own order."""
+        return cls(tuple(range(ranking.n)), ranking)
+
+    def pair_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The ranking's comparisons with rollout indices: (P, 2) int64 pairs, (P,) targets."""
+        pairs, targets = self.ranking.pair_arrays()
+        return np.asarray(self.indices, dtype=np.int64)[pairs].reshape(-1, 2), targets
+
+
 _TOKEN = re.compile(r"^[+-]?\d+$")
 
 

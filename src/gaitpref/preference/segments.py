@@ -14,8 +14,11 @@ Modes:
 - "all": every start (stride 1): (T - k)^2 segment pairs per trajectory pair (slow; the
   reference the others are checked against);
 - "grid" (default): starts every `stride`-th step, all pairs of those: ceil((T - k) /
-  stride)^2 per trajectory pair. Overlapping segments are nearly redundant, so stride 10
-  gives the same omega as "all" within about 5e-4 at 1/100 of the cost;
+  stride)^2 per trajectory pair. Overlapping segments are nearly redundant: stride 10 gave
+  the same omega as "all" within about 5e-4 at 1/100 of the cost, and stride 25 (the
+  default, segments overlapping by half) the same P(gait) and velocity/pitch error as
+  stride 10 within 0.001 on the development benchmark (26 tasks, n = 4/8/12, 5 seeds) at
+  1/6 of stride 10's cost;
 - "random": `samples` random (a, b) start pairs per trajectory pair, drawn once from a seed.
 """
 
@@ -23,8 +26,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterator
-
 import numpy as np
 import torch
 
@@ -37,7 +38,7 @@ MODES = ("all", "grid", "random")
 class SegmentSpec:
     k: int = 50  # segment length, control steps
     mode: str = "grid"
-    stride: int = 10  # grid: a segment start every stride-th step
+    stride: int = 25  # grid: a segment start every stride-th step
     samples: int = 64  # random: segment pairs per trajectory pair
     max_batch: int = 1 << 21  # segment comparisons formed at once (memory: ~8 bytes each, x a few)
     skip: int = 0  # steps at the start no segment may use (e.g. the ramp-in after reset)
@@ -135,17 +136,34 @@ class SegmentComparisons:
         return [slice(s, min(s + step, self.n_pairs)) for s in range(0, self.n_pairs, step)]
 
     def differences(self, returns: torch.Tensor, batch: slice) -> tuple[torch.Tensor, torch.Tensor]:
-        """Return differences R_i(a) - R_j(b) of one batch, (B, S, S) or (B, m), and the
+        """Return differences R_i(a) - R_j(b) of one batch, (..., B, S, S) or (..., B, m), for
+        segment returns (..., n, S) (leading dims: e.g. one per gait hypothesis), and the
         targets broadcastable to them."""
         i = self.pairs[batch, 0]
         j = self.pairs[batch, 1]
         y = self.targets[batch]
+        ri = returns[..., i, :]
+        rj = returns[..., j, :]
         if self.spec.mode == "random":
-            ri = torch.gather(returns[i], 1, self.a_index[batch])
-            rj = torch.gather(returns[j], 1, self.b_index[batch])
-            return ri - rj, y[:, None]
-        return returns[i][:, :, None] - returns[j][:, None, :], y[:, None, None]
+            a = self.a_index[batch].expand(ri.shape[:-1] + self.a_index.shape[-1:])
+            b = self.b_index[batch].expand(rj.shape[:-1] + self.b_index.shape[-1:])
+            return torch.gather(ri, -1, a) - torch.gather(rj, -1, b), y[:, None]
+        return ri[..., :, :, None] - rj[..., :, None, :], y[:, None, None]
 
-    def iter_differences(self, returns: torch.Tensor) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
-        for batch in self.batches():
-            yield self.differences(returns, batch)
+    def add_adjoint(self, grad_diff: torch.Tensor, batch: slice, grad_returns: torch.Tensor) -> None:
+        """The adjoint of `differences`: adds d/dR of sum(grad_diff * differences(R, batch))
+        into grad_returns (..., n, S). Lets a loss take its gradient with respect to the
+        segment returns without autograd over the (large) segment-pair tensors."""
+        i = self.pairs[batch, 0]
+        j = self.pairs[batch, 1]
+        if self.spec.mode == "random":
+            shape = grad_diff.shape[:-1] + (grad_returns.shape[-1],)
+            a = self.a_index[batch].expand(grad_diff.shape)
+            b = self.b_index[batch].expand(grad_diff.shape)
+            gi = grad_diff.new_zeros(shape).scatter_add_(-1, a, grad_diff)
+            gj = grad_diff.new_zeros(shape).scatter_add_(-1, b, grad_diff)
+        else:
+            gi = grad_diff.sum(dim=-1)
+            gj = grad_diff.sum(dim=-2)
+        grad_returns.index_add_(-2, i, gi)
+        grad_returns.index_add_(-2, j, -gj)

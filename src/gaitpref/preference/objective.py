@@ -1,0 +1,192 @@
+"""The learning objective: how likely a ranking is under an omega, and the prior.
+
+The policy runs one gait, so the gait is a discrete choice: for each hypothesis h = (gait
+g, temperature tau) the free parameters are x = (velocity, pitch) and omega_g(x) =
+[x, onehot(g)]. Every hypothesis is a row of x (H, 2); all rows are evaluated in one batched
+pass. tau is how consistent the person is assumed to be (a Bradley-Terry temperature, the
+inverse of a rationality); several can be compared by their evidence like the gaits.
+
+u_h(x) (n, S) are the length-normalised segment returns of the ranked rollouts under the
+project's one reward (`gaitpref.task.reward.reward`), divided by tau. The negative log
+posterior of x under hypothesis h, up to a constant:
+
+    E_h(x) = nll(u_h(x)) + 1/2 sum_c ((x_c - mu_c) / sigma_c)^2
+
+with mu the candidates' mean velocity and pitch and sigma the prior's widths. Two
+likelihoods of the same rankings (`LearnConfig.likelihood`), each counting a ranking of m
+rollouts as m - 1 comparisons' worth of evidence (its pairs are not independent):
+
+- "bt", the paper's: Bradley-Terry over sub-segment comparisons (i, a) vs (j, b), target y,
+      nll = (m - 1) * mean_c [softplus(d_c) - y_c d_c],   d_c = u_i(a) - u_j(b);
+- "pl": Plackett-Luce over the ranking of the rollouts' aligned segments (the same window of
+  each), averaged over windows s, groups G_1..G_K best first, ties by Breslow's rule:
+      nll = mean_s sum_k [ |G_k| logsumexp_{j in G_k..G_K} u_j(s) - sum_{i in G_k} u_i(s) ].
+
+Each likelihood is implemented once (`RankingData.nll`) and returns its gradient with
+respect to u; `Objective.value_and_grad` pulls that back through the small graph
+x -> reward -> u, so the segment-pair tensors never enter autograd.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from gaitpref.errors import ConfigError
+from gaitpref.preference.ranking import RankedSet
+from gaitpref.preference.segments import SegmentComparisons, SegmentSpec, segment_returns
+from gaitpref.task.omega import GAITS
+from gaitpref.task.reward import RewardFeatures, RewardWeights, reward
+
+LIKELIHOODS = ("bt", "pl")
+DTYPE = torch.float64
+
+
+class RankingData:
+    """The rankings in the two forms the likelihoods read: the segment comparisons of all
+    their pairs (BT) and, per ranked group, its members and the rollouts not ranked above it
+    (PL)."""
+
+    def __init__(self, sets: Sequence[RankedSet], n: int, length: int, spec: SegmentSpec,
+                 seed: int = 0):
+        if not sets:
+            raise ConfigError("learning needs at least one ranking")
+        pair_parts, target_parts = zip(*(s.pair_arrays() for s in sets))
+        pairs, targets = np.concatenate(pair_parts), np.concatenate(target_parts)
+        if int(pairs.max()) >= n:
+            raise ConfigError(f"a ranking names rollout {int(pairs.max())} but there are {n}")
+        self.sets = tuple(sets)
+        self.n = n
+        self.comparisons = SegmentComparisons.build(pairs, targets, length, spec, seed)
+        self.n_eff = sum(s.ranking.n - 1 for s in sets)
+        members, risk = [], []
+        for s in sets:
+            idx = np.asarray(s.indices)
+            for k, group in enumerate(s.ranking.groups):
+                below = [i for g in s.ranking.groups[k:] for i in g]
+                member_row, risk_row = np.zeros(n), np.zeros(n)
+                member_row[idx[list(group)]] = 1.0
+                risk_row[idx[below]] = 1.0
+                members.append(member_row)
+                risk.append(risk_row)
+        self.members = torch.as_tensor(np.array(members), dtype=DTYPE)  # (K, n)
+        self.log_risk = torch.log(torch.as_tensor(np.array(risk), dtype=DTYPE))  # 0 or -inf
+        self.group_sizes = self.members.sum(dim=1)  # (K,)
+
+    @property
+    def pairs(self) -> torch.Tensor:
+        return self.comparisons.pairs
+
+    @property
+    def targets(self) -> torch.Tensor:
+        return self.comparisons.targets
+
+    def nll(self, u: torch.Tensor, likelihood: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """Negative log-likelihood (H,) of the rankings for utilities u (H, n, S), and its
+        gradient (H, n, S) with respect to u."""
+        if likelihood == "bt":
+            return self._bt(u)
+        if likelihood == "pl":
+            return self._pl(u)
+        raise ConfigError(f"likelihood {likelihood!r} unknown; expected one of {', '.join(LIKELIHOODS)}")
+
+    def _bt(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        comps = self.comparisons
+        value = u.new_zeros(u.shape[:-2])
+        grad = torch.zeros_like(u)
+        with torch.no_grad():
+            for batch in comps.batches():
+                d, y = comps.differences(u, batch)
+                # BCE with logits d and target y: softplus(d) - y d; derivative sigmoid(d) - y
+                value += (F.softplus(d) - y * d).flatten(start_dim=u.dim() - 2).sum(-1)
+                comps.add_adjoint(torch.sigmoid(d) - y, batch, grad)
+        scale = self.n_eff / max(comps.count, 1)
+        return value * scale, grad * scale
+
+    def _pl(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.enable_grad():
+            u = u.detach().requires_grad_(True)
+            # (H, K, S): logsumexp over each group's risk set of every window's utilities
+            lse = torch.logsumexp(u.unsqueeze(-3) + self.log_risk[:, :, None], dim=-2)
+            chosen = torch.einsum("kn,...ns->...ks", self.members, u)
+            value = (self.group_sizes[:, None] * lse - chosen).sum(dim=-2).mean(dim=-1)
+            (grad,) = torch.autograd.grad(value.sum(), u)
+        return value.detach(), grad
+
+
+class Objective:
+    """E_h(x) for the hypotheses h = (gaits[r], temperatures[r]), one row r of x each
+    (`gaits` are indices into GAITS; one temperature serves every row)."""
+
+    def __init__(self, features: RewardFeatures, data: RankingData, gaits: Sequence[int],
+                 prior_mean: Sequence[float], prior_sd: Sequence[float], likelihood: str,
+                 temperatures: float | Sequence[float], weights: RewardWeights = RewardWeights()):
+        if likelihood not in LIKELIHOODS:
+            raise ConfigError(f"likelihood {likelihood!r} unknown; expected one of {', '.join(LIKELIHOODS)}")
+        self.features = features
+        self.data = data
+        self.gaits = tuple(int(g) for g in gaits)
+        self.likelihood = likelihood
+        self.weights = weights
+        self.k = data.comparisons.spec.k
+        self.starts = data.comparisons.starts
+        taus = torch.as_tensor(temperatures, dtype=DTYPE).reshape(-1).expand(len(self.gaits))
+        self.temperatures = tuple(float(t) for t in taus)
+        self._inv_tau = (1.0 / taus)[:, None, None]  # (H, 1, 1)
+        self._one_hot = torch.eye(len(GAITS), dtype=DTYPE)[list(self.gaits)]  # (H, 3)
+        self.prior_mean = torch.as_tensor(prior_mean, dtype=DTYPE)
+        self.prior_precision = 1.0 / torch.as_tensor(prior_sd, dtype=DTYPE) ** 2
+
+    # pieces -----------------------------------------------------------------------------------
+    def omegas(self, x: torch.Tensor) -> torch.Tensor:
+        """(H, 5): each row's velocity and pitch with its hypothesis' one-hot gait."""
+        return torch.cat([x, self._one_hot], dim=-1)
+
+    def utilities(self, x: torch.Tensor) -> torch.Tensor:
+        """u (H, n, S): segment returns over tau under each row's omega."""
+        per_step = reward(self.features, self.omegas(x)[:, None, :], self.weights)  # (H, n, T)
+        return segment_returns(per_step, self.starts, self.k) * self._inv_tau
+
+    def prior(self, x: torch.Tensor) -> torch.Tensor:
+        return 0.5 * torch.sum(self.prior_precision * (x - self.prior_mean) ** 2, dim=-1)
+
+    def nll(self, x: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return self.data.nll(self.utilities(x), self.likelihood)[0]
+
+    # value, gradient, curvature ---------------------------------------------------------------
+    def value_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """E (H,) and dE/dx (H, 2) for every row at once."""
+        x = torch.as_tensor(x, dtype=DTYPE).detach().requires_grad_(True)
+        u = self.utilities(x)
+        nll, grad_u = self.data.nll(u.detach(), self.likelihood)
+        prior = self.prior(x)
+        (grad,) = torch.autograd.grad(torch.sum(u * grad_u) + prior.sum(), x)
+        return nll + prior.detach(), grad
+
+    def hessian(self, x: torch.Tensor, step: float = 1e-5) -> torch.Tensor:
+        """d2E/dx2 (H, 2, 2) by central differences of the exact gradient (four batched
+        gradient evaluations; exact to about 1e-9 for this smooth, low-dimensional E)."""
+        x = torch.as_tensor(x, dtype=DTYPE).detach()
+        columns = []
+        for c in range(x.shape[-1]):
+            e = torch.zeros_like(x)
+            e[:, c] = step
+            columns.append((self.value_and_grad(x + e)[1] - self.value_and_grad(x - e)[1]) / (2 * step))
+        hess = torch.stack(columns, dim=-1)
+        return 0.5 * (hess + hess.transpose(-1, -2))
+
+    def segment_accuracy(self, x: torch.Tensor) -> torch.Tensor:
+        """(H,) fraction of segment comparisons each row orders as labelled (ties: half)."""
+        comps = self.data.comparisons
+        with torch.no_grad():
+            u = self.utilities(torch.as_tensor(x, dtype=DTYPE))
+            correct = u.new_zeros(u.shape[:-2])
+            for batch in comps.batches():
+                d, y = comps.differences(u, batch)
+                agree = torch.where(y == 1.0, (d > 0).to(DTYPE), torch.full_like(d, 0.5))
+                correct += agree.flatten(start_dim=u.dim() - 2).sum(-1)
+        return correct / max(comps.count, 1)
