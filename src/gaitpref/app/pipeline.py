@@ -23,7 +23,7 @@ from typing import Sequence
 import numpy as np
 
 from gaitpref.app.poses import poses_from_qpos
-from gaitpref.task.omega import COMPONENTS, GAITS, LOWER, UPPER, Omega, one_hot
+from gaitpref.task.omega import COMPONENTS, Omega
 
 log = logging.getLogger("gaitpref.app")
 
@@ -140,39 +140,11 @@ class Pipeline:
         return [(o, "") for o in gen.propose(description, n, seed)]
 
     def refine(self, learned: Learned, n: int, seed: int) -> list[tuple[Omega, str]]:
-        """Candidates centred on what was learned: the learned behaviour itself, then
-        perturbations scaled by its uncertainty, one of them in the runner-up gait."""
-        rng = np.random.default_rng(seed & 0xFFFFFFFF)
-        centre = learned.deployed
-        weights = learned.omega.gait_weights
-        runner_up = GAITS[int(np.argsort(-weights)[1])]
-        span = UPPER - LOWER
+        """The next round's candidates, chosen from what was learned by the same rule as the
+        study's lgpl-refine (`gaitpref.preference.refine.next_candidates`)."""
+        from gaitpref.preference.refine import Belief, next_candidates
 
-        def spread(name: str, lo: float, hi: float) -> float:
-            u = learned.uncertainty.get(name)
-            frac = 0.25 if u is None or not math.isfinite(u) else u / span[COMPONENTS.index(name)]
-            return float(np.clip(frac, lo, hi) * span[COMPONENTS.index(name)])
-
-        sv, sp = spread("velocity", 0.06, 0.15), spread("pitch", 0.06, 0.15)
-        out: list[tuple[Omega, str]] = [(centre, "the learned behaviour")]
-        attempts = 0
-        while len(out) < n:
-            attempts += 1
-            gait = runner_up if (len(out) == n - 1 and n >= 3 and
-                                 all(o.gait == centre.gait for o, _ in out)) else centre.gait
-            grow = min(1.5, 1.0 + attempts / 40)  # crowded: widen a little, never far
-            v = centre.velocity + sv * grow * float(np.clip(rng.normal(), -2, 2))
-            p = centre.pitch + sp * grow * float(np.clip(rng.normal(), -2, 2))
-            cand = Omega.clipped([round(v, 3), round(p, 3), *one_hot(gait)])
-            far = all(abs(cand.velocity - o.velocity) / span[0] + abs(cand.pitch - o.pitch) / span[1]
-                      >= 0.04 or cand.gait != o.gait for o, _ in out)
-            if far or attempts > 200:
-                if all(cand != o for o, _ in out):
-                    why = "learned, in the runner-up gait" if gait != centre.gait else \
-                        f"learned, moved {cand.velocity - centre.velocity:+.2f} m/s, " \
-                        f"{math.degrees(cand.pitch - centre.pitch):+.0f} degrees"
-                    out.append((cand, why))
-        return out
+        return next_candidates(Belief.from_stored(learned.omega, learned.uncertainty), n, seed)
 
     # rollouts -----------------------------------------------------------------------------
     def simulate(self, omegas: Sequence[Omega], seed: int = 0) -> list[StoredRollout]:

@@ -1,0 +1,123 @@
+"""The next round's candidates after a fit: the app's Refine and the study's lgpl-refine.
+
+A round is informative where the fit is unsure, so the candidates are placed by what it
+believes (`Belief`):
+
+1. the learned omega itself (the person sees what was learned, and ranks it against the rest);
+2. the gaits the fit leaves possible (P(gait) >= `min_gait_probability`, most probable first)
+   at the learned velocity and pitch, so that only the gait differs and the ranking answers
+   the gait question directly;
+3. the remaining slots on an ellipse around the learned velocity and pitch with radii
+   `radius` x the Laplace sd (clipped to what a person can tell apart and to a sane
+   maximum), evenly spaced in angle from a seeded start, reflected back into the task space
+   at its bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from gaitpref.task.omega import GAITS, LOWER, UPPER, Omega, one_hot
+
+GAIT_WORDS = {"trot": "trotting", "pace": "pacing", "bound": "bounding"}
+
+
+@dataclass(frozen=True)
+class Belief:
+    """What a fit believes: the deployed omega, P(gait), and the sd of velocity and pitch
+    (None where the fit could not tell)."""
+
+    omega: Omega
+    gait_probabilities: tuple[float, float, float]
+    velocity_sd: float | None
+    pitch_sd: float | None
+
+    @classmethod
+    def from_result(cls, result) -> "Belief":
+        """From a `gaitpref.preference.learner.LearnResult`."""
+        return cls(result.deployed, tuple(result.gait_probabilities),
+                   _finite_or_none(result.uncertainty[0]), _finite_or_none(result.uncertainty[1]))
+
+    @classmethod
+    def from_stored(cls, raw: Omega, uncertainty: Mapping[str, float | None]) -> "Belief":
+        """From what the app stores: the raw omega, whose gait weights are the gait
+        probabilities, and the uncertainty by component."""
+        weights = np.clip(raw.gait_weights, 0.0, None)
+        probs = weights / weights.sum() if weights.sum() > 0 else np.full(len(GAITS), 1 / len(GAITS))
+        return cls(raw.deployed(), tuple(float(p) for p in probs),
+                   _finite_or_none(uncertainty.get("velocity")), _finite_or_none(uncertainty.get("pitch")))
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    min_gait_probability: float = 0.05  # a gait this probable gets a candidate of its own
+    radius: float = 1.0  # ellipse radii in Laplace sds
+    min_velocity_step: float = 0.05  # m/s: closer than this a person cannot tell them apart
+    min_pitch_step: float = 0.04  # rad (about 2 degrees)
+    max_velocity_step: float = 0.25  # m/s
+    max_pitch_step: float = 0.15  # rad
+    unknown_velocity_sd: float = 0.15  # m/s, where the fit reports no sd
+    unknown_pitch_sd: float = 0.1  # rad
+    decimals: int = 3
+
+
+def next_candidates(belief: Belief, n: int, seed: int = 0,
+                    settings: RefineSettings = RefineSettings()) -> list[tuple[Omega, str]]:
+    """n distinct candidates (omega, why) for the next round, the learned omega first."""
+    if n < 1:
+        return []
+    s = settings
+    centre = belief.omega.deployed()
+    out: list[tuple[Omega, str]] = [(centre, "the learned behaviour")]
+    probs = np.asarray(belief.gait_probabilities, dtype=np.float64)
+    # keep one slot for velocity and pitch when there are three or more
+    gait_slots = n - 1 - (1 if n >= 3 else 0)
+    for g in np.argsort(-probs, kind="stable"):
+        gait = GAITS[int(g)]
+        if len(out) - 1 >= gait_slots or gait == centre.gait or probs[g] < s.min_gait_probability:
+            continue
+        omega = _omega(centre.velocity, centre.pitch, gait, s.decimals)
+        out.append((omega, f"learned, {GAIT_WORDS[gait]} instead ({100 * probs[g]:.0f} % likely)"))
+    m = n - len(out)
+    if m <= 0:
+        return out[:n]
+    sd_v = belief.velocity_sd if belief.velocity_sd is not None else s.unknown_velocity_sd
+    sd_p = belief.pitch_sd if belief.pitch_sd is not None else s.unknown_pitch_sd
+    step_v = float(np.clip(s.radius * sd_v, s.min_velocity_step, s.max_velocity_step))
+    step_p = float(np.clip(s.radius * sd_p, s.min_pitch_step, s.max_pitch_step))
+    rng = np.random.default_rng(seed & 0xFFFFFFFF)
+    start = float(rng.uniform(0.0, 2 * math.pi))
+    for k in range(m * 4):  # later turns, half a step off, if reflections made duplicates
+        if len(out) >= n:
+            break
+        angle = start + 2 * math.pi * (k % m) / m + (k // m) * math.pi / m
+        scale = 1.0 + 0.5 * (k // m)
+        v = _reflect(centre.velocity + scale * step_v * math.cos(angle), LOWER[0], UPPER[0])
+        p = _reflect(centre.pitch + scale * step_p * math.sin(angle), LOWER[1], UPPER[1])
+        omega = _omega(v, p, centre.gait, s.decimals)
+        if any(omega == o for o, _ in out):
+            continue
+        out.append((omega, f"learned, moved {omega.velocity - centre.velocity:+.2f} m/s, "
+                           f"{math.degrees(omega.pitch - centre.pitch):+.0f} degrees"))
+    return out
+
+
+def _omega(v: float, p: float, gait: str, decimals: int) -> Omega:
+    return Omega.clipped([round(float(v), decimals), round(float(p), decimals), *one_hot(gait)])
+
+
+def _reflect(x: float, lo: float, hi: float) -> float:
+    """Fold a value that left [lo, hi] back in (a step past a bound goes the other way)."""
+    if x > hi:
+        x = 2 * hi - x
+    if x < lo:
+        x = 2 * lo - x
+    return float(min(max(x, lo), hi))
+
+
+def _finite_or_none(value) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) else None

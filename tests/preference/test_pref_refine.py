@@ -1,0 +1,65 @@
+import math
+
+import numpy as np
+import pytest
+
+from gaitpref.preference.refine import Belief, RefineSettings, next_candidates
+from gaitpref.task.omega import LOWER, UPPER, Omega
+
+
+def _belief(v=0.2, p=0.1, gait="trot", probs=(0.9, 0.06, 0.04), sd_v=0.08, sd_p=0.05):
+    return Belief(Omega.make(v, p, gait), probs, sd_v, sd_p)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 6, 9])
+def test_candidates_are_distinct_valid_and_lead_with_the_learned_omega(n):
+    out = next_candidates(_belief(), n, seed=3)
+    omegas = [o for o, _ in out]
+    assert len(omegas) == n and len(set(omegas)) == n
+    assert omegas[0] == Omega.make(0.2, 0.1, "trot")
+    for o, why in out:
+        assert o.is_deployed() and why
+        assert np.all(o.to_array() >= LOWER) and np.all(o.to_array() <= UPPER)
+    assert next_candidates(_belief(), n, seed=3) == out  # seeded
+
+
+def test_uncertain_gaits_get_their_own_candidate_at_the_learned_speed_and_pitch():
+    out = [o for o, _ in next_candidates(_belief(probs=(0.55, 0.05, 0.40)), 4, seed=0)]
+    assert out[1] == Omega.make(0.2, 0.1, "bound")  # the runner-up, only the gait differs
+    assert sum(o.gait == "pace" for o in out) == 1  # 5 %: still possible
+    # a sure gait leaves every slot to velocity and pitch
+    sure = [o for o, _ in next_candidates(_belief(probs=(0.98, 0.01, 0.01)), 4, seed=0)]
+    assert all(o.gait == "trot" for o in sure)
+    # with three or more slots one always explores velocity and pitch
+    spread = [o for o, _ in next_candidates(_belief(probs=(0.4, 0.3, 0.3)), 3, seed=0)]
+    assert sorted(o.gait for o in spread) == ["pace", "trot", "trot"]
+
+
+def test_spread_follows_the_uncertainty_within_limits():
+    s = RefineSettings()
+
+    def on_ellipse(sd_v, sd_p, step_v, step_p):
+        out = next_candidates(_belief(v=0.0, p=0.0, probs=(1.0, 0.0, 0.0), sd_v=sd_v, sd_p=sd_p), 7, seed=1)
+        radius = [math.hypot(o.velocity / step_v, o.pitch / step_p) for o, _ in out[1:]]
+        assert radius == pytest.approx([1.0] * 6, abs=0.03)  # 3 decimals of rounding
+
+    on_ellipse(0.1, 0.06, 0.1, 0.06)  # one sd each way
+    on_ellipse(1e-4, 1e-4, s.min_velocity_step, s.min_pitch_step)  # sure: still tell-apart far
+    on_ellipse(5.0, None, s.max_velocity_step, s.unknown_pitch_sd)  # capped; unknown: default
+
+
+def test_candidates_at_a_bound_fold_back_inside():
+    out = next_candidates(_belief(v=0.5, p=-0.3, probs=(1.0, 0.0, 0.0), sd_v=0.2, sd_p=0.1), 6, seed=2)
+    assert len({o for o, _ in out}) == 6
+    assert all(o.velocity <= 0.5 and o.pitch >= -0.3 for o, _ in out)
+    assert any(o.velocity < 0.45 for o, _ in out[1:])
+
+
+def test_belief_from_what_the_app_stores():
+    raw = Omega(0.1, -0.05, 0.2, 0.7, 0.1)
+    belief = Belief.from_stored(raw, {"velocity": 0.05, "pitch": None, "trot": 0.4})
+    assert belief.omega == Omega.make(0.1, -0.05, "pace")
+    assert belief.gait_probabilities == pytest.approx((0.2, 0.7, 0.1))
+    assert belief.velocity_sd == 0.05 and belief.pitch_sd is None
+    flat = Belief.from_stored(Omega(0.1, 0.0, 0.0, 0.0, 0.0), {"velocity": math.inf})
+    assert flat.gait_probabilities == pytest.approx((1 / 3,) * 3) and flat.velocity_sd is None
