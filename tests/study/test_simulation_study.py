@@ -52,6 +52,54 @@ def test_bad_task_file_fails_naming_the_entry(tmp_path, entry, fragment):
     assert not out.exists()  # failed before any work started
 
 
+def test_rollout_cache_returns_the_very_records_it_would_simulate(tmp_path):
+    import numpy as np
+
+    from gaitpref.rollout import RolloutSpec, rollout_batch
+    from gaitpref.study.rollouts import RolloutCache, rollout_fingerprint
+    from gaitpref.task.omega import Omega
+
+    spec = RolloutSpec(seconds=1.0, seed=4)
+    omegas = [Omega.make(0.2, 0.1, "trot"), Omega(-0.1, 0.0, 0.2, 0.7, 0.1)]  # raw: deployed pace
+    cache = RolloutCache(tmp_path)
+    first = cache.rollout_batch(omegas, spec)
+    assert cache.misses == 2 and len(list(tmp_path.rglob("*.npz"))) == 2
+    again = RolloutCache(tmp_path).rollout_batch(omegas, spec)
+    fresh = rollout_batch(omegas, spec)
+    for a, b, c in zip(first, again, fresh):
+        assert set(a) == set(b) == set(c)
+        assert all(np.array_equal(a[k], b[k]) and np.array_equal(a[k], c[k]) for k in a)
+    # the position in the batch and the seed are part of the key
+    other = RolloutCache(tmp_path)
+    other.rollout_batch(omegas[::-1], spec)
+    other.rollout_batch(omegas, RolloutSpec(seconds=1.0, seed=5))
+    assert other.hits == 0 and other.misses == 4
+    assert len(rollout_fingerprint()) == 64
+
+
+def test_refine_spends_the_budget_in_two_rounds_and_starts_where_lgpl_at_half_does(tmp_path):
+    from gaitpref.study.methods import run_group
+    from gaitpref.study.runner import StudyConfig
+    from gaitpref.study.tasks import StudyTask
+    from gaitpref.task.omega import Omega
+
+    task = StudyTask("calm", "a calm dog strolling", Omega.make(0.1, 0.0, "trot"))
+    config = StudyConfig(methods=("lgpl", "lgpl-refine"), seconds=2.0, cache=tmp_path)
+    half = {r["method"]: r for r in run_group(task, 2, 0, ("lgpl",), config)}
+    full = {r["method"]: r for r in run_group(task, 4, 0, ("lgpl", "lgpl-refine"), config)}
+    assert set(full) == {"lgpl", "lgpl-refine"} and half["lgpl"]["omega_raw"]
+    for row in full.values():
+        assert 0.0 <= row["mse_deployed"] <= 1.0 and 0.0 <= float(row["p_true_gait"]) <= 1.0
+    # round one of refine at n = 4 is lgpl at n = 2: same candidates, rollouts and oracle
+    from gaitpref.study.methods import group_context, refine_rounds
+
+    rounds = refine_rounds(task, 4, 0, group_context(task, 0, config))
+    assert len(rounds) == 2
+    assert ";".join(f"{v:.5f}" for v in rounds[0].omega.to_array()) == half["lgpl"]["omega_raw"]
+    assert rounds[1].n_rollouts == 2 + 2 and rounds[1].n_pairs == 1 + 3  # best of one + 2 new
+    assert ";".join(f"{v:.5f}" for v in rounds[1].omega.to_array()) == full["lgpl-refine"]["omega_raw"]
+
+
 def test_small_study_runs_resumes_and_summarises(tmp_path):
     tasks = tmp_path / "tasks.toml"
     tasks.write_text('[[task]]\nname = "calm"\ndescription = "a calm dog strolling"\n'

@@ -20,7 +20,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="paper",
                         help="'paper' (the paper's five, default), 'dev' (the 26-task development "
                              "benchmark) or a tasks TOML file")
-    parser.add_argument("--methods", default="lgpl,pl,l2r,lpl,top1")
+    parser.add_argument("--methods", default="lgpl,pl,l2r,lpl,top1",
+                        help="some of lgpl, lgpl-refine, pl, l2r, lpl, top1")
     parser.add_argument("--n", type=_int_list, default=(4, 8, 12), help="ranked trajectories, e.g. 4,8,12")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--backend", default="offline", choices=["offline", "openai"])
@@ -29,6 +30,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="Bradley-Terry oracle with this rationality instead of a perfect one")
     parser.add_argument("--seconds", type=float, default=10.0, help="rollout length")
     parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    parser.add_argument("--policy", default="controller", choices=["controller", "learned"],
+                        help="policy the rollouts run (default: the gait controller)")
+    parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                        help="keep every rollout under DIR and reuse it (studies at other noise "
+                             "levels, or after a change to learning, simulate only what is new; "
+                             "about 0.35 MB a rollout)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--no-progress", action="store_true")
 
@@ -44,18 +51,22 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
     config = StudyConfig(methods=methods, n_values=tuple(args.n), seeds=args.seeds,
                          backend=args.backend, noise=args.noise, rationality=args.rationality,
-                         seconds=args.seconds, jobs=args.jobs)
+                         seconds=args.seconds, jobs=args.jobs, policy=args.policy, cache=args.cache)
     start = time.perf_counter()
     rows = run_study(tasks, config, args.out, progress=not args.no_progress)
     elapsed = time.perf_counter() - start
     wanted = {(t.name, m, n, s) for t in tasks for m in methods for n in config.n_values for s in range(config.seeds)}
     rows = [r for r in rows if (r["task"], r["method"], int(r["n"]), int(r["seed"])) in wanted]
     names = [t.name for t in tasks]
-    title = f"gaitpref simulation study ({config.backend} backend, oracle noise {config.noise})"
+    chooser = (f"Bradley-Terry chooser, rationality {config.rationality:g}" if config.rationality
+               else "perfect chooser")
+    title = (f"gaitpref simulation study ({config.backend} backend, {config.policy} policy, oracle "
+             f"noise {config.noise:g}, {chooser})")
     (args.out / "summary.md").write_text(summary_markdown(rows, methods, config.n_values, names, title))
     plot_mse(rows, methods, config.n_values, names, args.out / "mse.png")
     print(f"study: {len(rows)} cells in {elapsed:.0f} s -> {args.out}/results.csv, summary.md, mse.png")
     n_head = 4 if 4 in config.n_values else min(config.n_values)
     h = headline(rows, n=n_head)  # deployed-omega MSE, mean over tasks and seeds
-    print(" ".join(f"{m}_mse_n{n_head}={h[m]:.4f}" for m in ("lgpl", "pl", "l2r") if m in h))
+    print(" ".join(f"{m}_mse_n{n_head}={h[m]:.4f}" for m in ("lgpl", "pl", "l2r", "top1", "lgpl-refine")
+                   if m in h))
     return 0

@@ -17,15 +17,16 @@ from pathlib import Path
 from gaitpref.errors import ConfigError
 from gaitpref.study.tasks import StudyTask
 
-METHODS = ("lgpl", "pl", "l2r", "lpl", "top1")
+METHODS = ("lgpl", "lgpl-refine", "pl", "l2r", "lpl", "top1")
+DEFAULT_METHODS = ("lgpl", "pl", "l2r", "lpl", "top1")
 ROW_FIELDS = ("task", "method", "n", "seed", "omega_raw", "omega_deployed", "mse_raw",
               "mse_deployed", "mse_vel_pitch", "gait_correct", "vel_error", "pitch_error",
-              "regret", "train_accuracy")
+              "regret", "train_accuracy", "p_true_gait")
 
 
 @dataclass(frozen=True)
 class StudyConfig:
-    methods: tuple[str, ...] = METHODS
+    methods: tuple[str, ...] = DEFAULT_METHODS
     n_values: tuple[int, ...] = (4, 8, 12)
     seeds: int = 5
     backend: str = "offline"
@@ -34,7 +35,10 @@ class StudyConfig:
     seconds: float = 10.0
     k: int = 50
     jobs: int = 1
+    policy: str = "controller"  # what rolls the candidates and the deployed omegas out
+    cache: Path | None = None  # rollout cache root (`gaitpref.study.rollouts`); None: none
     language: dict = field(default_factory=dict)  # LanguageConfig overrides for the backend
+    learn: dict = field(default_factory=dict)  # LearnConfig overrides
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
@@ -51,6 +55,8 @@ class StudyConfig:
             raise ConfigError(f"--noise is a mistake rate in [0, 0.5), got {self.noise}")
         if self.jobs < 1:
             raise ConfigError("--jobs must be at least 1")
+        if self.policy not in ("controller", "learned"):
+            raise ConfigError(f"--policy must be controller or learned, got {self.policy!r}")
 
 
 def cell_key(row: dict) -> tuple[str, str, int, int]:
