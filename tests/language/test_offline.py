@@ -166,3 +166,29 @@ def test_prepare_warms_the_caches(cache_dir):
 
     assert "embedding model ready" in prepare()
     assert list((cache_dir / "embeddings").glob("library-*.npy"))
+
+
+def test_gait_probes_cover_the_gaits_the_neighbours_leave_possible(prior):
+    """A description whose neighbours vote for more than one gait gets the best guess's speed
+    and pitch in each other gait with at least min_gait_vote of the vote ("plausible"); "last"
+    (the old rule) leaves them out."""
+    import dataclasses
+
+    from gaitpref.language.offline import OfflinePrior
+
+    text = "a dog hopping around a friend it has not seen in a while"
+    votes = prior.gait_votes(prior.neighbours(text, 8))
+    assert sum(votes.values()) == pytest.approx(1.0)
+    props = prior.propose_detailed(text, 4, seed=0)
+    best = props.omegas[0]
+    probes = [o for o, c in zip(props.omegas, props.candidates) if c.source == "gait-probe"]
+    possible = {g for g, v in votes.items() if v >= prior.settings.min_gait_vote and g != best.gait}
+    expected = sorted(possible, key=lambda g: -votes[g])[:2]  # n = 4: two slots, one kept for a draw
+    assert expected and [o.gait for o in probes] == expected
+    for o in probes:  # only the gait differs from the best guess
+        assert (o.velocity, o.pitch) == (best.velocity, best.pitch) and o.gait != best.gait
+    old = OfflinePrior(library=prior.library, embedder=prior.embedder,
+                       settings=dataclasses.replace(prior.settings, gait_cover="last"))
+    assert not any(c.source == "gait-probe" for c in old.propose_detailed(text, 4, seed=0).candidates)
+    with pytest.raises(ValueError, match="gait_cover"):
+        dataclasses.replace(prior.settings, gait_cover="some")

@@ -1,5 +1,12 @@
 """The offline prior: candidates from the nearest entries of the behaviour library, by
-sentence-embedding similarity. No network, no key."""
+sentence-embedding similarity. No network, no key.
+
+Candidates leave room to be corrected. The library's entries near a description vote on its
+gait (similarity-weighted); every other gait with at least `min_gait_vote` of the vote gets a
+"gait probe": the best guess's own speed and pitch in that gait, so that the ranking of the
+best guess against it answers the gait question directly, and a confident wrong guess can be
+overturned. The other candidates are similarity-weighted draws from the neighbourhood,
+jittered around their entries."""
 
 from __future__ import annotations
 
@@ -24,7 +31,24 @@ class PriorSettings:
     jitter_v: float = 0.07  # m/s: spread around an entry so candidates differ in detail
     jitter_p: float = 0.05  # rad
     min_separation: float = 0.08  # range-scaled distance between same-gait candidates
+    # gait coverage: "plausible" probes every gait with min_gait_vote of the neighbours' vote,
+    # "all" every gait, "last" only makes the last slot another gait when all share one
+    gait_cover: str = "plausible"
+    min_gait_vote: float = 0.1
+    # probes sit this many neighbourhood sds (similarity-weighted sd of the entries' speed and
+    # pitch) from the best guess, on opposite sides, so they also say which way speed and
+    # pitch should move; 0 puts them on the guess itself
+    probe_offset: float = 0.0
+    min_probe_step: tuple[float, float] = (0.05, 0.04)  # m/s, rad
+    max_probe_step: tuple[float, float] = (0.2, 0.12)
+    # this share of the slots left after the gait probes (rounded up) goes to "spread
+    # probes": the best guess's gait on an ellipse of one neighbourhood sd around it
+    spread_share: float = 0.0
     decimals: int = 3
+
+    def __post_init__(self) -> None:
+        if self.gait_cover not in ("plausible", "all", "last"):
+            raise ValueError(f"gait_cover must be plausible, all or last, got {self.gait_cover!r}")
 
 
 def _softmax(sims: np.ndarray, temperature: float) -> np.ndarray:
@@ -59,6 +83,11 @@ class OfflinePrior(ProposeMixin):
         d = self.settings.decimals
         return Omega.clipped([round(float(v), d), round(float(p), d), *one_hot(gait)])
 
+    def gait_votes(self, near: Sequence[Neighbour]) -> dict[str, float]:
+        """Each gait's similarity-weighted share of the neighbourhood."""
+        w = _softmax(np.array([nb.similarity for nb in near]), self.settings.temperature * 1.6)
+        return {g: float(sum(wi for wi, nb in zip(w, near) if nb.behaviour.gait == g)) for g in GAITS}
+
     def _weighted(self, near: Sequence[Neighbour]) -> tuple[Omega, np.ndarray]:
         w = _softmax(np.array([n.similarity for n in near]), self.settings.temperature)
         v = sum(wi * n.behaviour.omega.velocity for wi, n in zip(w, near))
@@ -86,6 +115,8 @@ class OfflinePrior(ProposeMixin):
         chosen: list[Candidate] = [Candidate(
             best, f"best guess: weighted blend of the {s.best_k} nearest entries, "
             f"led by \"{near[0].behaviour.description}\"", "best-guess")]
+        chosen += self._gait_probes(best, near, n, rng)
+        chosen += self._spread_probes(best, near, n - len(chosen), rng)
         available = np.ones(len(near), dtype=bool)
         while len(chosen) < n:
             last_slot = len(chosen) == n - 1
@@ -104,6 +135,59 @@ class OfflinePrior(ProposeMixin):
         return Proposal(description, self.name, tuple(chosen),
                         extra={"neighbours": [(nb.behaviour.description, round(nb.similarity, 3))
                                               for nb in near[:5]]})
+
+    def _gait_probes(self, best: Omega, near: Sequence[Neighbour], n: int, rng) -> list[Candidate]:
+        """The best guess's speed and pitch in each other gait the neighbours leave possible,
+        most voted first; with three or more slots one is kept for a draw."""
+        s = self.settings
+        if s.gait_cover == "last" or n < 2:
+            return []
+        votes = self.gait_votes(near)
+        slots = n - 1 - (1 if n >= 3 else 0)
+        others = sorted((g for g in GAITS if g != best.gait), key=lambda g: -votes[g])
+        if s.gait_cover == "plausible":
+            others = [g for g in others if votes[g] >= s.min_gait_vote]
+        others = others[:slots]
+        steps = np.zeros(2)
+        if s.probe_offset > 0 and others:
+            steps = self._neighbourhood_steps(near, s.probe_offset)
+        start = float(rng.uniform(0, 2 * np.pi)) if s.probe_offset > 0 else 0.0
+        out = []
+        for i, g in enumerate(others):
+            angle = start + 2 * np.pi * i / max(len(others), 2)
+            v = float(np.clip(best.velocity + steps[0] * np.cos(angle), -0.5, 0.5))
+            p = float(np.clip(best.pitch + steps[1] * np.sin(angle), -0.3, 0.3))
+            out.append(Candidate(self._round(v, p, g),
+                                 f"the best guess as a {g} ({100 * votes[g]:.0f} % of the nearby "
+                                 "entries' vote): tells the gaits apart", "gait-probe"))
+        return out
+
+    def _neighbourhood_steps(self, near: Sequence[Neighbour], scale: float) -> np.ndarray:
+        """scale x the similarity-weighted sd of the neighbours' speed and pitch, clipped."""
+        s = self.settings
+        w = _softmax(np.array([nb.similarity for nb in near]), s.temperature * 1.6)
+        vp = np.array([[nb.behaviour.omega.velocity, nb.behaviour.omega.pitch] for nb in near])
+        sd = np.sqrt(w @ (vp - w @ vp) ** 2)
+        return np.clip(scale * sd, s.min_probe_step, s.max_probe_step)
+
+    def _spread_probes(self, best: Omega, near: Sequence[Neighbour], free: int, rng) -> list[Candidate]:
+        """Where the prior is unsure of speed and pitch, candidates around the best guess on an
+        ellipse of one neighbourhood sd, evenly spaced in angle from a seeded start."""
+        count = int(np.ceil(self.settings.spread_share * free)) if free > 0 else 0
+        if count <= 0:
+            return []
+        steps = self._neighbourhood_steps(near, 1.0)
+        start = float(rng.uniform(0, 2 * np.pi))
+        out = []
+        for i in range(count):
+            angle = start + 2 * np.pi * i / count
+            v = float(np.clip(best.velocity + steps[0] * np.cos(angle), -0.5, 0.5))
+            p = float(np.clip(best.pitch + steps[1] * np.sin(angle), -0.3, 0.3))
+            out.append(Candidate(self._round(v, p, best.gait),
+                                 f"the best guess moved {v - best.velocity:+.2f} m/s, "
+                                 f"{np.degrees(p - best.pitch):+.0f} degrees: the prior is unsure "
+                                 "there", "spread-probe"))
+        return out
 
     def _jittered(self, nb: Neighbour, chosen: list[Candidate], rng) -> Candidate:
         s = self.settings
