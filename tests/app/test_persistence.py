@@ -1,5 +1,6 @@
 """A server killed with SIGKILL loses no submitted ranking; restarted on the same data it
-serves every session again and goes on from where it was."""
+fits the rankings whose fit was cut off, serves every session again and goes on from where
+it was."""
 
 from __future__ import annotations
 
@@ -16,6 +17,15 @@ def _rankings_in_db(db_path) -> int:
     conn = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=5)
     try:
         return conn.execute("SELECT COUNT(*) FROM rankings").fetchone()[0]
+    finally:
+        conn.close()
+
+
+def _results_of(db_path, session_id) -> int:
+    conn = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=5)
+    try:
+        return conn.execute("SELECT COUNT(*) FROM results WHERE session_id = ?",
+                            (session_id,)).fetchone()[0]
     finally:
         conn.close()
 
@@ -54,6 +64,8 @@ def test_kill_between_ranking_and_refine_then_restart(tmp_path):
             time.sleep(0.002)
         srv.kill()  # SIGKILL the moment B's ranking is committed
         t.join(timeout=60)
+        assert _rankings_in_db(db) == n_before + 1
+        assert _results_of(db, oid) == 0  # killed between the ranking and its result
 
         srv = Server(data, port=srv.port).start()
         with srv.client() as c:
@@ -70,9 +82,11 @@ def test_kill_between_ranking_and_refine_then_restart(tmp_path):
             assert r.json()["round"] == 2
             assert r.json()["candidates"][0]["omega"] == learned["omega_deployed"]
 
-            # B's ranking survived; Refine recovers the result the dead server did not finish
+            # B's ranking survived, and the restarted server fitted it before it answered
             h = c.get(f"/api/sessions/{oid}").json()
             assert h["rounds"][0]["ranking"] == other_order
+            assert h["rounds"][0]["result"] is not None, "the cut-off fit was not recovered"
+            assert h["result"]["round"] == 1
             r = c.post(f"/api/sessions/{oid}/refine")
             assert r.status_code == 200, r.text
             h = c.get(f"/api/sessions/{oid}").json()

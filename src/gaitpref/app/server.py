@@ -1,8 +1,9 @@
 """The FastAPI app behind `gaitpref serve`: the JSON API, the static page, playback data.
 
-Handlers validate by hand so every bad input gets a 4xx with {"error": "<what is wrong>"};
-exception handlers turn anything else (framework validation, unknown routes) into the same
-shape, and never a 500 for bad input."""
+Bodies are pydantic models (gaitpref.app.requests): FastAPI validates them before a handler
+runs, and the exception handlers here turn every failure (validation, a rule of the round,
+an unknown route) into a 4xx with one line, {"error": "<what is wrong>"}; never a 500 for
+bad input. Handlers hold no SQL: every read and write is a Store method."""
 
 from __future__ import annotations
 
@@ -11,10 +12,9 @@ import logging
 import math
 import secrets
 from contextlib import asynccontextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
@@ -25,17 +25,16 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from gaitpref.app.pipeline import Learned, Pipeline
 from gaitpref.app.poses import model_geoms
-from gaitpref.app.store import Store, dumps, now
+from gaitpref.app.requests import (MAX_DESCRIPTION, N_MAX, N_MIN, BehaviourRequest, EmptyRequest,
+                                   RankingRequest, SessionRequest, validation_message)
+from gaitpref.app.store import NewCandidate, NewResult, Store, StoreConflict
 from gaitpref.errors import GaitprefError
 from gaitpref.task.omega import COMPONENTS, Omega, describe
 
 log = logging.getLogger("gaitpref.app")
 
-N_MIN, N_MAX = 2, 9
-MAX_DESCRIPTION = 500
-MAX_NAME = 100
-MAX_BODY = 64 * 1024
-BACKENDS = ("offline", "openai", "random")
+DEFAULT_N = 4
+MAX_BODY = 64 * 1024  # bytes: the largest body any route needs is a ranking of 9 ids
 LABELS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
 
 
@@ -46,7 +45,7 @@ class ApiError(Exception):
         self.message = message
 
 
-@dataclass
+@dataclass(frozen=True)
 class Settings:
     data_dir: Path
     db_path: Path | None = None
@@ -54,8 +53,6 @@ class Settings:
     policy: str = "learned"  # the shipped PPO policy (`serve --policy controller` for the gait controller)
     seconds: float = 10.0
     videos: bool = True
-    study: Path | None = None
-    extra: dict = field(default_factory=dict)
 
     @property
     def db(self) -> Path:
@@ -67,10 +64,6 @@ def static_dir() -> Path:
 
 
 # JSON views ----------------------------------------------------------------------------------
-def _loads(text: str | None):
-    return None if text is None else json.loads(text)
-
-
 def rollout_urls(digest: str) -> dict:
     return {"video_url": f"/api/rollouts/{digest}/poses",
             "poses_url": f"/api/rollouts/{digest}/poses",
@@ -106,81 +99,15 @@ def behaviour_json(row) -> dict:
             "export_url": f"/api/behaviours/{row['id']}/export", "created": row["created"]}
 
 
-# validation ------------------------------------------------------------------------------------
-async def json_body(request: Request) -> dict:
-    raw = await request.body()
-    if len(raw) > MAX_BODY:
-        raise ApiError(413, f"request body is {len(raw)} bytes; the limit is {MAX_BODY}")
-    if not raw.strip():
-        raise ApiError(400, "request body is empty; expected a JSON object")
-    try:
-        body = json.loads(raw)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ApiError(400, f"request body is not valid JSON: {exc}") from None
-    if not isinstance(body, dict):
-        raise ApiError(400, f"request body must be a JSON object, got {type(body).__name__}")
-    return body
-
-
-def check_text(value: Any, field: str, limit: int, empty_hint: str = "") -> str:
-    """A required string field, whitespace collapsed, non-empty and at most `limit` chars."""
-    if value is None:
-        raise ApiError(400, f"{field} is missing")
-    if not isinstance(value, str):
-        raise ApiError(400, f"{field} must be a string, got {type(value).__name__}")
-    text = " ".join(value.split())
-    if not text:
-        raise ApiError(400, f"{field} is empty{empty_hint}")
-    if len(text) > limit:
-        raise ApiError(400, f"{field} is {len(text)} characters; the limit is {limit}")
-    return text
-
-
-def check_description(value: Any) -> str:
-    return check_text(value, "description", MAX_DESCRIPTION, "; say what behaviour you want")
-
-
-def check_n(value: Any) -> int:
-    if value is None:
-        return 4
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ApiError(400, f"n must be an integer from {N_MIN} to {N_MAX}, got {value!r}")
-    if not N_MIN <= value <= N_MAX:
-        raise ApiError(400, f"n must be from {N_MIN} to {N_MAX}, got {value}")
-    return value
-
-
-def check_backend(value: Any, default: str) -> str:
-    if value is None:
-        return default
-    if not isinstance(value, str) or value not in BACKENDS:
-        raise ApiError(400, f"backend must be one of {', '.join(BACKENDS)}, got {value!r}")
-    return value
-
-
-def check_order(value: Any, ids: list[str]) -> list[list[int]]:
-    """{"order": [[ids best first; an inner list is a tie]]} -> groups of candidate indices."""
-    if value is None:
-        raise ApiError(400, "order is missing; expected [[candidate ids, best first]], "
-                            "an inner list being a tie")
-    if not isinstance(value, list):
-        raise ApiError(400, f"order must be a list of lists of candidate ids, got {type(value).__name__}")
-    if not value:
-        raise ApiError(400, "order is empty; rank every candidate")
+def check_order(order: list[list[str]], ids: list[str]) -> list[list[int]]:
+    """Groups of candidate ids (best first; a group is a tie) -> groups of candidate indices,
+    every candidate of the round ranked exactly once."""
     index = {cid: i for i, cid in enumerate(ids)}
     seen: set[str] = set()
     groups: list[list[int]] = []
-    for g, group in enumerate(value):
-        if isinstance(group, str):
-            group = [group]  # a bare id is a group of one
-        if not isinstance(group, list):
-            raise ApiError(400, f"order[{g}] must be a list of candidate ids, got {type(group).__name__}")
-        if not group:
-            raise ApiError(400, f"order[{g}] is an empty group")
+    for group in order:
         members = []
         for cid in group:
-            if not isinstance(cid, str):
-                raise ApiError(400, f"candidate ids are strings; order[{g}] has {cid!r}")
             if cid not in index:
                 raise ApiError(400, f"{cid!r} is not a candidate of this round "
                                     f"(its candidates are {', '.join(ids)})")
@@ -199,27 +126,15 @@ def check_order(value: Any, ids: list[str]) -> list[list[int]]:
     return groups
 
 
-def check_name(value: Any) -> str:
-    return check_text(value, "name", MAX_NAME)
-
-
-def check_id(value: Any, what: str) -> str:
-    if value is None:
-        raise ApiError(400, f"{what} is missing")
-    if not isinstance(value, str):
-        raise ApiError(400, f"{what} must be a string, got {type(value).__name__}")
-    return value
-
-
 # the app -----------------------------------------------------------------------------------------
 class App:
     """The handlers' state and logic, framework-free (sync: they run in the thread pool)."""
 
-    def __init__(self, settings: Settings, pipeline: Pipeline | None = None) -> None:
+    def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.store = Store(settings.db)
-        self.pipeline = pipeline or Pipeline(settings.data_dir, settings.backend, settings.policy,
-                                             settings.seconds, settings.videos)
+        self.pipeline = Pipeline(settings.data_dir, settings.backend, settings.policy,
+                                 settings.seconds, settings.videos)
         self._model_json: bytes | None = None
 
     def model_json(self) -> bytes:
@@ -230,23 +145,16 @@ class App:
     # sessions ---------------------------------------------------------------------------------
     def create_session(self, description: str, n: int, backend: str, kind: str = "interactive") -> dict:
         proposals = self.pipeline.propose(description, n, seed=0, backend=backend)
-        stored = self.pipeline.simulate([o for o, _ in proposals])
+        candidates = self._simulate_candidates(proposals)
         session_id = secrets.token_hex(6)
-        with self.store.tx() as db:
-            db.execute("INSERT INTO sessions (id, description, n, backend, policy, kind, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?)",
-                       (session_id, description, n, backend, self.settings.policy, kind, now()))
-            self._insert_round(db, session_id, 1, "language", proposals, stored)
+        self.store.create_session(session_id, description, n, backend, self.settings.policy, kind,
+                                  candidates)
         return self.round_json(session_id, 1)
 
-    def _insert_round(self, db, session_id, round_, source, proposals, stored) -> None:
-        db.execute("INSERT INTO rounds (session_id, round, source, created) VALUES (?, ?, ?, ?)",
-                   (session_id, round_, source, now()))
-        for idx, ((omega, why), s) in enumerate(zip(proposals, stored)):
-            db.execute("INSERT INTO candidates (id, session_id, round, idx, omega, rationale, "
-                       "rollout, summary) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                       ("c" + secrets.token_hex(5), session_id, round_, idx, dumps(omega.to_list()),
-                        why, s.hash, dumps(s.summary)))
+    def _simulate_candidates(self, proposals: list[tuple[Omega, str]]) -> list[NewCandidate]:
+        stored = self.pipeline.simulate([o for o, _ in proposals])
+        return [NewCandidate("c" + secrets.token_hex(5), omega.to_list(), why, s.hash, s.summary)
+                for (omega, why), s in zip(proposals, stored)]
 
     def round_json(self, session_id: str, round_: int) -> dict:
         session = self.store.session(session_id)
@@ -282,76 +190,82 @@ class App:
                 "round": rounds[-1]["round"] if rounds else 0,
                 "result": result_json(latest_result) if latest_result else None}
 
-    def submit_ranking(self, session_id: str, order: Any) -> dict:
+    # ranking -> result ------------------------------------------------------------------------
+    def submit_ranking(self, session_id: str, order: list[list[str]]) -> dict:
         self.require_session(session_id)
         round_ = self.store.latest_round(session_id)
         cands = self.store.candidates(session_id, round_)
         groups = check_order(order, [c["id"] for c in cands])
         ranking = [[cands[i]["id"] for i in g] for g in groups]
-        # The ranking is committed before the fit starts: a server killed while learning keeps
-        # it, and the result is recomputed from it (refine does so if it is missing).
-        with self.store.tx() as db:
-            cur = db.execute("INSERT INTO rankings (session_id, round, ranking, created) "
-                             "VALUES (?, ?, ?, ?)", (session_id, round_, dumps(ranking), now()))
-            ranking_id = int(cur.lastrowid)
-        return self._learn(session_id, round_, ranking_id, cands, groups)
-
-    def _learn(self, session_id: str, round_: int, ranking_id: int, cands, groups) -> dict:
-        learned = self.pipeline.learn([c["rollout"] for c in cands], groups)
-        stored = self.pipeline.simulate([learned.deployed])[0]
-        with self.store.tx() as db:
-            db.execute("INSERT INTO results (ranking_id, session_id, round, omega, omega_deployed, "
-                       "uncertainty, loss, accuracy, rollout, summary, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                       (ranking_id, session_id, round_, dumps(learned.omega.to_list()),
-                        dumps(learned.deployed.to_list()), dumps(learned.uncertainty),
-                        _finite(learned.loss), learned.accuracy, stored.hash, dumps(stored.summary),
-                        now()))
-        row = self.store.result_for(ranking_id)
+        # The ranking is committed before the fit starts: a server killed while fitting keeps
+        # it and fits it on its next start (recover).
+        ranking_id = self.store.add_ranking(session_id, round_, ranking)
+        try:
+            row = self._fit(session_id, round_, ranking_id, cands, groups)
+        except GaitprefError:  # the ranking itself cannot be learned from: take it back
+            self.store.drop_ranking(ranking_id)
+            raise
         return {"session_id": session_id, **result_json(row)}
 
-    def _result_or_recover(self, session_id: str, round_: int):
+    def _fit(self, session_id: str, round_: int, ranking_id: int, cands, groups):
+        learned = self.pipeline.learn([c["rollout"] for c in cands], groups)
+        stored = self.pipeline.simulate([learned.deployed])[0]
+        self.store.add_result(ranking_id, session_id, round_, NewResult(
+            learned.omega.to_list(), learned.deployed.to_list(), learned.uncertainty,
+            _finite(learned.loss), learned.accuracy, stored.hash, stored.summary))
+        return self.store.result_for(ranking_id)
+
+    def _fit_stored(self, ranking) -> object:
+        cands = self.store.candidates(ranking["session_id"], ranking["round"])
+        index = {c["id"]: i for i, c in enumerate(cands)}
+        groups = [[index[cid] for cid in g] for g in json.loads(ranking["ranking"])]
+        return self._fit(ranking["session_id"], ranking["round"], ranking["id"], cands, groups)
+
+    def recover(self) -> int:
+        """Fit every ranking whose fit a stop cut off; the number fitted."""
+        done = 0
+        for ranking in self.store.pending_rankings():
+            try:
+                self._fit_stored(ranking)
+                done += 1
+            except GaitprefError as exc:  # e.g. its rollout files were deleted; keep the ranking
+                log.warning("ranking %s of session %s not recovered: %s", ranking["id"],
+                            ranking["session_id"], exc)
+        return done
+
+    def _result(self, session_id: str, round_: int):
+        """The result of the round's latest ranking (fitted now if a stop cut it off)."""
         ranking = self.store.latest_ranking(session_id, round_)
         if ranking is None:
             return None
-        result = self.store.result_for(ranking["id"])
-        if result is None:  # killed between the ranking and its fit: fit it now
-            cands = self.store.candidates(session_id, round_)
-            index = {c["id"]: i for i, c in enumerate(cands)}
-            groups = [[index[cid] for cid in g] for g in json.loads(ranking["ranking"])]
-            self._learn(session_id, round_, ranking["id"], cands, groups)
-            result = self.store.result_for(ranking["id"])
-        return result
+        return self.store.result_for(ranking["id"]) or self._fit_stored(ranking)
 
     def refine(self, session_id: str) -> dict:
         session = self.require_session(session_id)
         round_ = self.store.latest_round(session_id)
-        result = self._result_or_recover(session_id, round_)
+        result = self._result(session_id, round_)
         if result is None:
             raise ApiError(409, f"round {round_} has no ranking yet; rank its candidates first")
         learned = Learned(Omega.from_sequence(json.loads(result["omega"])),
                           Omega.from_sequence(json.loads(result["omega_deployed"])),
                           json.loads(result["uncertainty"]), result["loss"], result["accuracy"], 0.0)
         seed = int(session_id[:8], 16) + round_ if _is_hex(session_id[:8]) else round_
-        proposals = self.pipeline.refine(learned, session["n"], seed)
-        stored = self.pipeline.simulate([o for o, _ in proposals])
-        with self.store.tx() as db:
-            if self.store.latest_round(session_id) != round_:
-                raise ApiError(409, "another refine of this session finished first; reload it")
-            self._insert_round(db, session_id, round_ + 1, "refine", proposals, stored)
+        candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed))
+        try:
+            self.store.add_round(session_id, round_ + 1, "refine", candidates)
+        except StoreConflict:
+            raise ApiError(409, "another refine of this session finished first; reload it") from None
         return self.round_json(session_id, round_ + 1)
 
     # behaviours -------------------------------------------------------------------------------
     def save_behaviour(self, name: str, session_id: str) -> dict:
         self.require_session(session_id)
         round_ = self.store.latest_round(session_id)
-        result = self._result_or_recover(session_id, round_) or self.store.latest_result(session_id)
+        result = self._result(session_id, round_) or self.store.latest_result(session_id)
         if result is None:
             raise ApiError(409, "this session has nothing learned yet; rank and learn first")
         behaviour_id = "b" + secrets.token_hex(5)
-        with self.store.tx() as db:
-            db.execute("INSERT INTO behaviours (id, name, session_id, result_id, created) "
-                       "VALUES (?, ?, ?, ?, ?)", (behaviour_id, name, session_id, result["id"], now()))
+        self.store.add_behaviour(behaviour_id, name, session_id, result["id"])
         return behaviour_json(self.store.behaviour(behaviour_id))
 
     def behaviour(self, behaviour_id: str) -> dict:
@@ -369,35 +283,46 @@ def _is_hex(text: str) -> bool:
     return bool(text) and all(c in "0123456789abcdef" for c in text)
 
 
-def _error(status: int, message: str) -> JSONResponse:
-    return JSONResponse({"error": message}, status_code=status)
+def error_response(status: int, message: str, headers: dict | None = None) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status, headers=headers)
 
 
-def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool = True) -> FastAPI:
-    state = App(settings, pipeline)
+def _body_problem(exc: Exception) -> str:
+    """FastAPI answers 400 "There was an error parsing the body" for any failure reading or
+    decoding the body (fastapi/routing.py, get_request_handler); say which."""
+    cause = exc.__cause__
+    if isinstance(cause, RecursionError):
+        return "request body is nested too deeply"
+    if isinstance(cause, UnicodeDecodeError):
+        return "request body is not valid UTF-8 JSON"
+    return "the request body could not be read"
+
+
+def create_app(settings: Settings) -> FastAPI:
+    state = App(settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        if warm:  # load the embedder, policy and MuJoCo before the first request
-            await run_in_threadpool(state.pipeline.warm_up)
+        # Load the embedder, policy and MuJoCo before the first request, then finish the fits
+        # a stop cut off, so a restarted server shows every submitted ranking's result.
+        await run_in_threadpool(state.pipeline.warm_up)
+        recovered = await run_in_threadpool(state.recover)
+        if recovered:
+            log.warning("fitted %d ranking(s) that the last stop cut off", recovered)
         yield
         state.pipeline.close()
 
     app = FastAPI(title="gaitpref", docs_url=None, redoc_url=None, openapi_url=None,
-                  lifespan=lifespan)
+                  lifespan=lifespan, max_body_size=MAX_BODY)
     app.state.gaitpref = state
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError):
-        return _error(exc.status, exc.message)
+        return error_response(exc.status, exc.message)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        parts = []
-        for e in exc.errors():
-            where = ".".join(str(p) for p in e.get("loc", ()) if p != "body")
-            parts.append(f"{where}: {e.get('msg')}" if where else str(e.get("msg")))
-        return _error(400, "; ".join(parts) or "invalid request")
+        return error_response(400, validation_message(list(exc.errors())))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
@@ -406,20 +331,24 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
             message = f"no such resource: {request.url.path}"
         elif exc.status_code == 405:
             message = f"{request.method} is not allowed on {request.url.path}"
-        return _error(exc.status_code, message)
+        elif exc.status_code == 413:
+            message = f"request body is over the limit of {MAX_BODY} bytes"
+        elif exc.status_code == 400 and message == "There was an error parsing the body":
+            message = _body_problem(exc)
+        return error_response(exc.status_code, message)
 
     @app.exception_handler(GaitprefError)
     async def _gaitpref(request: Request, exc: GaitprefError):
         from gaitpref.language.errors import LLMError
 
         if isinstance(exc, LLMError):  # the language model failed, not the request
-            return _error(502, f"the language backend failed: {exc}")
-        return _error(400, str(exc))
+            return error_response(502, f"the language backend failed: {exc}")
+        return error_response(400, str(exc))
 
     @app.exception_handler(Exception)
     async def _internal(request: Request, exc: Exception):
         log.exception("internal error on %s", request.url.path)
-        return _error(500, f"internal error: {type(exc).__name__}")
+        return error_response(500, f"internal error: {type(exc).__name__}")
 
     # the page ---------------------------------------------------------------------------------
     static = static_dir()
@@ -432,7 +361,7 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
 
     # the API ----------------------------------------------------------------------------------
     @app.get("/api/health")
-    def health():
+    async def health():
         return {"ok": True, "backend": settings.backend, "policy": settings.policy,
                 "seconds": settings.seconds, "n_min": N_MIN, "n_max": N_MAX,
                 "max_description": MAX_DESCRIPTION}
@@ -443,12 +372,9 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
                         headers={"Cache-Control": "public, max-age=3600"})
 
     @app.post("/api/sessions", status_code=201)
-    async def create_session(request: Request):
-        body = await json_body(request)
-        description = check_description(body.get("description"))
-        n = check_n(body.get("n"))
-        backend = check_backend(body.get("backend"), settings.backend)
-        out = await run_in_threadpool(state.create_session, description, n, backend)
+    async def create_session(body: SessionRequest):
+        out = await run_in_threadpool(state.create_session, body.description,
+                                      body.n or DEFAULT_N, body.backend or settings.backend)
         return JSONResponse(out, status_code=201)
 
     @app.get("/api/sessions/{session_id}")
@@ -456,17 +382,11 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
         return await run_in_threadpool(state.history, session_id)
 
     @app.post("/api/sessions/{session_id}/ranking")
-    async def ranking(session_id: str, request: Request):
-        body = await json_body(request)
-        if "order" not in body:
-            raise ApiError(400, "order is missing; expected {\"order\": [[ids best first]]}")
-        return await run_in_threadpool(state.submit_ranking, session_id, body["order"])
+    async def ranking(session_id: str, body: RankingRequest):
+        return await run_in_threadpool(state.submit_ranking, session_id, body.order)
 
     @app.post("/api/sessions/{session_id}/refine")
-    async def refine(session_id: str, request: Request):
-        raw = await request.body()
-        if raw.strip():  # no body needed; if one is sent it must at least be a JSON object
-            await json_body(request)
+    async def refine(session_id: str, body: EmptyRequest | None = None):
         return await run_in_threadpool(state.refine, session_id)
 
     @app.get("/api/behaviours")
@@ -475,11 +395,8 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
         return {"behaviours": [behaviour_json(r) for r in rows]}
 
     @app.post("/api/behaviours", status_code=201)
-    async def save_behaviour(request: Request):
-        body = await json_body(request)
-        name = check_name(body.get("name"))
-        session_id = check_id(body.get("session_id"), "session_id")
-        out = await run_in_threadpool(state.save_behaviour, name, session_id)
+    async def save_behaviour(body: BehaviourRequest):
+        out = await run_in_threadpool(state.save_behaviour, body.name, body.session_id)
         return JSONResponse(out, status_code=201)
 
     @app.get("/api/behaviours/{behaviour_id}")

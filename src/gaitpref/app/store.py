@@ -1,8 +1,10 @@
-"""SQLite persistence (WAL): sessions, rounds, candidates, rankings, results, behaviours.
+"""SQLite persistence (WAL): sessions, rounds, candidates, rankings, results, behaviours, the
+user study's trials. Every read and every write the app makes is a method here.
 
-Every write a request makes is one transaction (`with store.tx() as db:`); rollouts are files
-by content hash (see pipeline), referenced here by hash, written before the rows that name
-them. So a server killed at any moment leaves either the old state or the new one."""
+Each write is one transaction; rollouts are files by content hash (see pipeline), referenced
+here by hash and written before the rows that name them. A ranking is committed before its
+fit starts and its result after, so a server killed between the two keeps the ranking and
+fits it again on the next start (`pending_rankings`)."""
 
 from __future__ import annotations
 
@@ -11,8 +13,9 @@ import sqlite3
 import threading
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Sequence
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS sessions (
@@ -21,7 +24,7 @@ CREATE TABLE IF NOT EXISTS sessions (
     n INTEGER NOT NULL,
     backend TEXT NOT NULL,
     policy TEXT NOT NULL,
-    kind TEXT NOT NULL DEFAULT 'interactive',
+    kind TEXT NOT NULL DEFAULT 'interactive',  -- or 'study-lgpl' / 'study-pl'
     created REAL NOT NULL
 );
 CREATE TABLE IF NOT EXISTS rounds (
@@ -72,17 +75,52 @@ CREATE TABLE IF NOT EXISTS behaviours (
     result_id INTEGER NOT NULL REFERENCES results(id),
     created REAL NOT NULL
 );
-CREATE TABLE IF NOT EXISTS study_entries (
-    id INTEGER PRIMARY KEY AUTOINCREMENT,
+CREATE TABLE IF NOT EXISTS study_trials (
+    id TEXT PRIMARY KEY,
     participant TEXT NOT NULL,
-    task TEXT NOT NULL,
-    session_id TEXT,
-    payload TEXT NOT NULL,            -- JSON: methods' omegas, ratings, best pick
-    created REAL NOT NULL
+    description TEXT NOT NULL,
+    lgpl_session TEXT NOT NULL,
+    pl_session TEXT NOT NULL,
+    set_order TEXT NOT NULL,           -- JSON: which method each blinded set is
+    l2r_omega TEXT NOT NULL, l2r_rollout TEXT NOT NULL, l2r_summary TEXT NOT NULL,
+    feedback TEXT, l2rf_omega TEXT, l2rf_rollout TEXT, l2rf_summary TEXT,
+    final_order TEXT,                  -- JSON: the method behind each blinded final label
+    ratings TEXT,                      -- JSON {method: 1-7}
+    best TEXT,                         -- method picked as best
+    created REAL NOT NULL,
+    completed REAL
 );
 CREATE INDEX IF NOT EXISTS candidates_round ON candidates(session_id, round);
 CREATE INDEX IF NOT EXISTS rankings_round ON rankings(session_id, round);
 """
+
+_BEHAVIOUR = ("SELECT b.id, b.name, b.session_id, b.created, r.round, r.omega, r.omega_deployed, "
+              "r.uncertainty, r.rollout, r.summary, s.description FROM behaviours b "
+              "JOIN results r ON r.id = b.result_id JOIN sessions s ON s.id = b.session_id ")
+
+
+class StoreConflict(Exception):
+    """A write lost a race with another request (e.g. two refines of one round)."""
+
+
+@dataclass(frozen=True)
+class NewCandidate:
+    id: str
+    omega: list[float]
+    rationale: str
+    rollout: str
+    summary: dict
+
+
+@dataclass(frozen=True)
+class NewResult:
+    omega: list[float]
+    omega_deployed: list[float]
+    uncertainty: dict
+    loss: float
+    accuracy: float | None
+    rollout: str
+    summary: dict
 
 
 class Store:
@@ -104,7 +142,7 @@ class Store:
         return conn
 
     @contextmanager
-    def tx(self) -> Iterator[sqlite3.Connection]:
+    def _tx(self) -> Iterator[sqlite3.Connection]:
         conn = self._conn()
         conn.execute("BEGIN IMMEDIATE")
         try:
@@ -115,59 +153,148 @@ class Store:
         else:
             conn.execute("COMMIT")
 
-    def read(self) -> sqlite3.Connection:
-        return self._conn()
+    def _one(self, sql: str, args: Sequence = ()) -> sqlite3.Row | None:
+        return self._conn().execute(sql, args).fetchone()
 
-    # reads --------------------------------------------------------------------------------
+    def _all(self, sql: str, args: Sequence = ()) -> list[sqlite3.Row]:
+        return self._conn().execute(sql, args).fetchall()
+
+    # sessions and rounds --------------------------------------------------------------------
+    def create_session(self, session_id: str, description: str, n: int, backend: str,
+                       policy: str, kind: str, candidates: Sequence[NewCandidate]) -> None:
+        """The session and its first round, in one transaction."""
+        with self._tx() as db:
+            db.execute("INSERT INTO sessions (id, description, n, backend, policy, kind, created) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                       (session_id, description, n, backend, policy, kind, now()))
+            _insert_round(db, session_id, 1, "language", candidates)
+
+    def add_round(self, session_id: str, round_: int, source: str,
+                  candidates: Sequence[NewCandidate]) -> None:
+        """Round `round_` of a session whose latest round is `round_ - 1`; StoreConflict if
+        another request added it first."""
+        with self._tx() as db:
+            latest = db.execute("SELECT MAX(round) FROM rounds WHERE session_id = ?",
+                                (session_id,)).fetchone()[0] or 0
+            if latest != round_ - 1:
+                raise StoreConflict(f"round {round_} of session {session_id} exists already")
+            _insert_round(db, session_id, round_, source, candidates)
+
     def session(self, session_id: str) -> sqlite3.Row | None:
-        return self.read().execute("SELECT * FROM sessions WHERE id = ?", (session_id,)).fetchone()
+        return self._one("SELECT * FROM sessions WHERE id = ?", (session_id,))
 
     def latest_round(self, session_id: str) -> int:
-        row = self.read().execute("SELECT MAX(round) FROM rounds WHERE session_id = ?",
-                                  (session_id,)).fetchone()
+        row = self._one("SELECT MAX(round) FROM rounds WHERE session_id = ?", (session_id,))
         return int(row[0] or 0)
 
-    def candidates(self, session_id: str, round_: int) -> list[sqlite3.Row]:
-        return self.read().execute(
-            "SELECT * FROM candidates WHERE session_id = ? AND round = ? ORDER BY idx",
-            (session_id, round_)).fetchall()
-
-    def latest_ranking(self, session_id: str, round_: int) -> sqlite3.Row | None:
-        return self.read().execute(
-            "SELECT * FROM rankings WHERE session_id = ? AND round = ? ORDER BY id DESC LIMIT 1",
-            (session_id, round_)).fetchone()
-
-    def result_for(self, ranking_id: int) -> sqlite3.Row | None:
-        return self.read().execute("SELECT * FROM results WHERE ranking_id = ?",
-                                   (ranking_id,)).fetchone()
-
-    def latest_result(self, session_id: str) -> sqlite3.Row | None:
-        return self.read().execute(
-            "SELECT * FROM results WHERE session_id = ? ORDER BY round DESC, id DESC LIMIT 1",
-            (session_id,)).fetchone()
-
     def rounds(self, session_id: str) -> list[sqlite3.Row]:
-        return self.read().execute("SELECT * FROM rounds WHERE session_id = ? ORDER BY round",
-                                   (session_id,)).fetchall()
+        return self._all("SELECT * FROM rounds WHERE session_id = ? ORDER BY round", (session_id,))
+
+    def candidates(self, session_id: str, round_: int) -> list[sqlite3.Row]:
+        return self._all("SELECT * FROM candidates WHERE session_id = ? AND round = ? ORDER BY idx",
+                         (session_id, round_))
+
+    # rankings and results ---------------------------------------------------------------------
+    def add_ranking(self, session_id: str, round_: int, ranking: list[list[str]]) -> int:
+        with self._tx() as db:
+            cur = db.execute("INSERT INTO rankings (session_id, round, ranking, created) "
+                             "VALUES (?, ?, ?, ?)", (session_id, round_, dumps(ranking), now()))
+            return int(cur.lastrowid)
+
+    def drop_ranking(self, ranking_id: int) -> None:
+        """Take back a ranking whose fit failed on its own terms (not a crash)."""
+        with self._tx() as db:
+            db.execute("DELETE FROM rankings WHERE id = ? AND NOT EXISTS "
+                       "(SELECT 1 FROM results WHERE ranking_id = ?)", (ranking_id, ranking_id))
+
+    def add_result(self, ranking_id: int, session_id: str, round_: int, result: NewResult) -> None:
+        with self._tx() as db:
+            db.execute("INSERT OR IGNORE INTO results (ranking_id, session_id, round, omega, "
+                       "omega_deployed, uncertainty, loss, accuracy, rollout, summary, created) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       (ranking_id, session_id, round_, dumps(result.omega),
+                        dumps(result.omega_deployed), dumps(result.uncertainty), result.loss,
+                        result.accuracy, result.rollout, dumps(result.summary), now()))
 
     def rankings(self, session_id: str, round_: int) -> list[sqlite3.Row]:
-        return self.read().execute(
-            "SELECT * FROM rankings WHERE session_id = ? AND round = ? ORDER BY id",
-            (session_id, round_)).fetchall()
+        return self._all("SELECT * FROM rankings WHERE session_id = ? AND round = ? ORDER BY id",
+                         (session_id, round_))
+
+    def latest_ranking(self, session_id: str, round_: int) -> sqlite3.Row | None:
+        return self._one("SELECT * FROM rankings WHERE session_id = ? AND round = ? "
+                         "ORDER BY id DESC LIMIT 1", (session_id, round_))
+
+    def pending_rankings(self) -> list[sqlite3.Row]:
+        """The latest ranking of each round that has no result: a fit cut off by a stop."""
+        return self._all(
+            "SELECT k.* FROM rankings k LEFT JOIN results r ON r.ranking_id = k.id "
+            "WHERE r.id IS NULL AND k.id = (SELECT MAX(id) FROM rankings "
+            "WHERE session_id = k.session_id AND round = k.round) ORDER BY k.id")
+
+    def result_for(self, ranking_id: int) -> sqlite3.Row | None:
+        return self._one("SELECT * FROM results WHERE ranking_id = ?", (ranking_id,))
+
+    def latest_result(self, session_id: str) -> sqlite3.Row | None:
+        return self._one("SELECT * FROM results WHERE session_id = ? ORDER BY round DESC, id DESC "
+                         "LIMIT 1", (session_id,))
+
+    # behaviours -------------------------------------------------------------------------------
+    def add_behaviour(self, behaviour_id: str, name: str, session_id: str, result_id: int) -> None:
+        with self._tx() as db:
+            db.execute("INSERT INTO behaviours (id, name, session_id, result_id, created) "
+                       "VALUES (?, ?, ?, ?, ?)", (behaviour_id, name, session_id, result_id, now()))
 
     def behaviours(self) -> list[sqlite3.Row]:
-        return self.read().execute(
-            "SELECT b.id, b.name, b.session_id, b.created, r.round, r.omega, r.omega_deployed, "
-            "r.uncertainty, r.rollout, r.summary, s.description FROM behaviours b "
-            "JOIN results r ON r.id = b.result_id JOIN sessions s ON s.id = b.session_id "
-            "ORDER BY b.created DESC, b.rowid DESC").fetchall()
+        return self._all(_BEHAVIOUR + "ORDER BY b.created DESC, b.rowid DESC")
 
     def behaviour(self, behaviour_id: str) -> sqlite3.Row | None:
-        return self.read().execute(
-            "SELECT b.id, b.name, b.session_id, b.created, r.round, r.omega, r.omega_deployed, "
-            "r.uncertainty, r.rollout, r.summary, s.description FROM behaviours b "
-            "JOIN results r ON r.id = b.result_id JOIN sessions s ON s.id = b.session_id "
-            "WHERE b.id = ?", (behaviour_id,)).fetchone()
+        return self._one(_BEHAVIOUR + "WHERE b.id = ?", (behaviour_id,))
+
+    # the user study ---------------------------------------------------------------------------
+    def add_trial(self, trial_id: str, participant: str, description: str, lgpl_session: str,
+                  pl_session: str, set_order: list[str], l2r_omega: list[float], l2r_rollout: str,
+                  l2r_summary: dict) -> None:
+        with self._tx() as db:
+            db.execute("INSERT INTO study_trials (id, participant, description, lgpl_session, "
+                       "pl_session, set_order, l2r_omega, l2r_rollout, l2r_summary, created) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       (trial_id, participant, description, lgpl_session, pl_session,
+                        dumps(set_order), dumps(l2r_omega), l2r_rollout, dumps(l2r_summary), now()))
+
+    def trial(self, trial_id: str) -> sqlite3.Row | None:
+        return self._one("SELECT * FROM study_trials WHERE id = ?", (trial_id,))
+
+    def set_feedback(self, trial_id: str, text: str, omega: list[float], rollout: str,
+                     summary: dict) -> None:
+        with self._tx() as db:
+            db.execute("UPDATE study_trials SET feedback = ?, l2rf_omega = ?, l2rf_rollout = ?, "
+                       "l2rf_summary = ? WHERE id = ?",
+                       (text, dumps(omega), rollout, dumps(summary), trial_id))
+
+    def fix_final_order(self, trial_id: str, order: list[str]) -> list[str]:
+        """Store the order of the final behaviours unless one is stored; return the stored one."""
+        with self._tx() as db:
+            db.execute("UPDATE study_trials SET final_order = ? WHERE id = ? AND final_order IS NULL",
+                       (dumps(order), trial_id))
+            row = db.execute("SELECT final_order FROM study_trials WHERE id = ?",
+                             (trial_id,)).fetchone()
+        return json.loads(row[0])
+
+    def set_ratings(self, trial_id: str, ratings: dict[str, int], best: str) -> None:
+        with self._tx() as db:
+            db.execute("UPDATE study_trials SET ratings = ?, best = ?, completed = ? WHERE id = ?",
+                       (dumps(ratings), best, now(), trial_id))
+
+
+def _insert_round(db: sqlite3.Connection, session_id: str, round_: int, source: str,
+                  candidates: Sequence[NewCandidate]) -> None:
+    db.execute("INSERT INTO rounds (session_id, round, source, created) VALUES (?, ?, ?, ?)",
+               (session_id, round_, source, now()))
+    for idx, c in enumerate(candidates):
+        db.execute("INSERT INTO candidates (id, session_id, round, idx, omega, rationale, rollout, "
+                   "summary) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                   (c.id, session_id, round_, idx, dumps(c.omega), c.rationale, c.rollout,
+                    dumps(c.summary)))
 
 
 def now() -> float:

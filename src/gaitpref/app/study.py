@@ -23,35 +23,16 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse
 
-from gaitpref.app.server import (App, ApiError, N_MAX, N_MIN, check_description, check_text,
-                                 json_body, rollout_urls, static_dir)
-from gaitpref.app.store import dumps, now
+from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RatingsRequest, TrialRequest)
+from gaitpref.app.server import App, ApiError, rollout_urls, static_dir
 from gaitpref.errors import ConfigError
 from gaitpref.task.omega import Omega
 
 METHODS = ("LGPL", "PL", "L2R", "L2RF")
-
-STUDY_SCHEMA = """
-CREATE TABLE IF NOT EXISTS study_trials (
-    id TEXT PRIMARY KEY,
-    participant TEXT NOT NULL,
-    description TEXT NOT NULL,
-    lgpl_session TEXT NOT NULL,
-    pl_session TEXT NOT NULL,
-    set_order TEXT NOT NULL,           -- JSON: which method each blinded set is
-    l2r_omega TEXT NOT NULL, l2r_rollout TEXT NOT NULL, l2r_summary TEXT NOT NULL,
-    feedback TEXT, l2rf_omega TEXT, l2rf_rollout TEXT, l2rf_summary TEXT,
-    final_order TEXT,                  -- JSON: the method behind each blinded final label
-    ratings TEXT,                      -- JSON {method: 1-7}
-    best TEXT,                         -- method picked as best
-    created REAL NOT NULL,
-    completed REAL
-);
-"""
 
 
 @dataclass(frozen=True)
@@ -87,12 +68,11 @@ def load_study(path: Path) -> StudyConfig:
 class Study:
     def __init__(self, app: App, config: StudyConfig) -> None:
         self.app = app
+        self.store = app.store
         self.config = config
-        app.store.read().executescript(STUDY_SCHEMA)
 
     def _trial(self, trial_id: str):
-        row = self.app.store.read().execute("SELECT * FROM study_trials WHERE id = ?",
-                                            (trial_id,)).fetchone()
+        row = self.store.trial(trial_id)
         if row is None:
             raise ApiError(404, f"no trial {trial_id!r}")
         return row
@@ -106,13 +86,9 @@ class Study:
         trial_id = "t" + secrets.token_hex(5)
         sets = [("LGPL", lgpl), ("PL", pl)]
         random.SystemRandom().shuffle(sets)
-        with self.app.store.tx() as db:
-            db.execute("INSERT INTO study_trials (id, participant, description, lgpl_session, "
-                       "pl_session, set_order, l2r_omega, l2r_rollout, l2r_summary, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                       (trial_id, participant, description, lgpl["session_id"], pl["session_id"],
-                        dumps([m for m, _ in sets]), dumps(l2r.to_list()), stored.hash,
-                        dumps(stored.summary), now()))
+        self.store.add_trial(trial_id, participant, description, lgpl["session_id"],
+                             pl["session_id"], [m for m, _ in sets], l2r.to_list(), stored.hash,
+                             stored.summary)
         return {"trial_id": trial_id, "description": description,
                 "sets": [{"set": i + 1, "session_id": s["session_id"], "candidates": s["candidates"]}
                          for i, (_, s) in enumerate(sets)],
@@ -123,53 +99,41 @@ class Study:
         current = Omega.from_sequence(json.loads(trial["l2r_omega"]))
         revised = self.app.pipeline.generator().revise(trial["description"], current, text)
         stored = self.app.pipeline.simulate([revised.deployed()])[0]
-        with self.app.store.tx() as db:
-            db.execute("UPDATE study_trials SET feedback = ?, l2rf_omega = ?, l2rf_rollout = ?, "
-                       "l2rf_summary = ? WHERE id = ?",
-                       (text, dumps(revised.to_list()), stored.hash, dumps(stored.summary), trial_id))
+        self.store.set_feedback(trial_id, text, revised.to_list(), stored.hash, stored.summary)
         return {"trial_id": trial_id, **rollout_urls(stored.hash)}
 
     def finals(self, trial_id: str) -> dict:
         trial = self._trial(trial_id)
-        omegas, rollouts = {}, {}
+        rollouts = {}
         for method, sid in (("LGPL", trial["lgpl_session"]), ("PL", trial["pl_session"])):
-            result = self.app.store.latest_result(sid)
+            result = self.store.latest_result(sid)
             if result is None:
                 raise ApiError(409, "rank both sets of candidates first")
-            omegas[method], rollouts[method] = json.loads(result["omega_deployed"]), result["rollout"]
+            rollouts[method] = result["rollout"]
         if trial["l2rf_rollout"] is None:
             raise ApiError(409, "give your feedback on the first behaviour first")
-        omegas["L2R"], rollouts["L2R"] = json.loads(trial["l2r_omega"]), trial["l2r_rollout"]
-        omegas["L2RF"], rollouts["L2RF"] = json.loads(trial["l2rf_omega"]), trial["l2rf_rollout"]
+        rollouts["L2R"], rollouts["L2RF"] = trial["l2r_rollout"], trial["l2rf_rollout"]
         order = json.loads(trial["final_order"]) if trial["final_order"] else None
         if order is None:
             order = list(METHODS)
             random.SystemRandom().shuffle(order)
-            with self.app.store.tx() as db:
-                db.execute("UPDATE study_trials SET final_order = ? WHERE id = ? AND final_order IS NULL",
-                           (dumps(order), trial_id))
-            order = json.loads(self._trial(trial_id)["final_order"])
+            order = self.store.fix_final_order(trial_id, order)
         return {"trial_id": trial_id, "description": trial["description"],
                 "behaviours": [{"label": str(i + 1), **rollout_urls(rollouts[m])}
                                for i, m in enumerate(order)]}
 
-    def rate(self, trial_id: str, ratings, best) -> dict:
+    def rate(self, trial_id: str, ratings: dict[str, int], best: str) -> dict:
         trial = self._trial(trial_id)
         if not trial["final_order"]:
             raise ApiError(409, "watch the final behaviours first")
         order = json.loads(trial["final_order"])
         labels = [str(i + 1) for i in range(len(order))]
-        if not isinstance(ratings, dict) or sorted(ratings) != labels:
+        if sorted(ratings) != labels:
             raise ApiError(400, f"ratings must map every label {', '.join(labels)} to 1-7")
-        for label, value in ratings.items():
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 7:
-                raise ApiError(400, f"rating for {label} must be an integer 1-7, got {value!r}")
         if best not in labels:
             raise ApiError(400, f"best must be one of {', '.join(labels)}, got {best!r}")
         by_method = {order[int(k) - 1]: v for k, v in ratings.items()}
-        with self.app.store.tx() as db:
-            db.execute("UPDATE study_trials SET ratings = ?, best = ?, completed = ? WHERE id = ?",
-                       (dumps(by_method), order[int(best) - 1], now(), trial_id))
+        self.store.set_ratings(trial_id, by_method, order[int(best) - 1])
         return {"trial_id": trial_id, "done": True}
 
 
@@ -187,27 +151,20 @@ def attach_study(app: FastAPI, path: Path) -> Study:
         return {"title": config.title, "n": config.n, "tasks": list(config.tasks)}
 
     @app.post("/api/study/trials", status_code=201)
-    async def start(request: Request):
-        body = await json_body(request)
-        participant = check_text(body.get("participant", "anonymous"), "participant", 100)
-        description = check_description(body.get("description"))
-        out = await run_in_threadpool(study.start, participant, description)
+    async def start(body: TrialRequest):
+        out = await run_in_threadpool(study.start, body.participant, body.description)
         return JSONResponse(out, status_code=201)
 
     @app.post("/api/study/trials/{trial_id}/feedback")
-    async def feedback(trial_id: str, request: Request):
-        body = await json_body(request)
-        text = check_text(body.get("text"), "text", 500)
-        return await run_in_threadpool(study.feedback, trial_id, text)
+    async def feedback(trial_id: str, body: FeedbackRequest):
+        return await run_in_threadpool(study.feedback, trial_id, body.text)
 
     @app.get("/api/study/trials/{trial_id}/finals")
     async def finals(trial_id: str):
         return await run_in_threadpool(study.finals, trial_id)
 
     @app.post("/api/study/trials/{trial_id}/ratings")
-    async def rate(trial_id: str, request: Request):
-        body = await json_body(request)
-        return await run_in_threadpool(study.rate, trial_id, body.get("ratings"), body.get("best"))
+    async def rate(trial_id: str, body: RatingsRequest):
+        return await run_in_threadpool(study.rate, trial_id, body.ratings, body.best)
 
     return study
-

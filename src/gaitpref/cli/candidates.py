@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import argparse
 
-BACKEND_CHOICES = ("offline", "openai", "random")
+from gaitpref.language.config import BACKENDS  # stdlib-only module: still a light import
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("description", help='what the robot should do, e.g. "a scared dog"')
     parser.add_argument("-n", type=int, default=4, help="how many candidates (default 4)")
-    parser.add_argument("--backend", choices=BACKEND_CHOICES, default=None,
+    parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="offline prior (default), an OpenAI-compatible LLM, or random")
     parser.add_argument("--base-url", default=None, help="chat-completions server, e.g. "
                         "http://localhost:11434/v1 for Ollama")

@@ -9,6 +9,8 @@ import argparse
 import os
 from pathlib import Path
 
+from gaitpref.language.config import BACKENDS  # stdlib-only module: still a light import
+
 DATA_ENV = "GAITPREF_DATA_DIR"
 
 
@@ -29,7 +31,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data-dir", type=Path, default=None,
                         help=f"where the database and rollouts live (default ${DATA_ENV} or the "
                              "user data directory)")
-    parser.add_argument("--backend", choices=("offline", "openai", "random"), default="offline",
+    parser.add_argument("--backend", choices=BACKENDS, default="offline",
                         help="candidate generator (default offline: the embedded prior)")
     parser.add_argument("--policy", choices=("controller", "learned"), default="learned",
                         help="policy that plays each omega (default learned: the shipped PPO policy, which meets the full-grid contract)")
@@ -74,11 +76,11 @@ def run(args: argparse.Namespace) -> int:
 
     import uvicorn
 
-    from gaitpref.app.server import Settings, create_app
+    from gaitpref.app.guard import RequestGuard
+    from gaitpref.app.server import MAX_BODY, Settings, create_app
 
     settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
-                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
-                        study=args.study)
+                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos)
     app = create_app(settings)
     if args.study is not None:
         from gaitpref.app.study import attach_study
@@ -86,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         attach_study(app, args.study)
         print(f"gaitpref serve: user study from {args.study}; participants open /study", flush=True)
     print(f"gaitpref serve: data in {data_dir}, database {settings.db}", flush=True)
-    config = uvicorn.Config(app, host=args.host, port=args.port, log_level=args.log_level,
+    config = uvicorn.Config(RequestGuard(app, MAX_BODY), host=args.host, port=args.port, log_level=args.log_level,
                             access_log=False)
     server = uvicorn.Server(config)
     _announce(server, args.host)

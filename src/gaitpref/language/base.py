@@ -77,13 +77,32 @@ class ProposeMixin:
         return self.propose_detailed(description, n, seed).omegas  # type: ignore[attr-defined]
 
 
-def check_description(description: str) -> str:
-    if not isinstance(description, str) or not description.strip():
-        raise LanguageError("the description is empty; say what behaviour you want")
-    text = " ".join(description.split())
-    if len(text) > 1000:
-        raise LanguageError(f"the description is {len(text)} characters; keep it under 1000")
+MAX_DESCRIPTION = 500  # characters, whitespace collapsed: the CLI's argument and the app's field
+MAX_FEEDBACK = 500
+
+
+def check_text(value: object, what: str, limit: int, empty_hint: str = "") -> str:
+    """User text, checked the one way wherever it enters (the CLI, the app, the study): a str,
+    runs of whitespace collapsed to one space, not empty, at most `limit` characters."""
+    if value is None:
+        raise LanguageError(f"{what} is missing")
+    if not isinstance(value, str):
+        raise LanguageError(f"{what} must be a string, got {type(value).__name__}")
+    text = " ".join(value.split())
+    if not text:
+        raise LanguageError(f"{what} is empty{empty_hint}")
+    if len(text) > limit:
+        raise LanguageError(f"{what} is {len(text)} characters; the limit is {limit}")
     return text
+
+
+def check_description(description: object) -> str:
+    return check_text(description, "the description", MAX_DESCRIPTION,
+                      "; say what behaviour you want")
+
+
+def check_feedback(feedback: object) -> str:
+    return check_text(feedback, "the feedback", MAX_FEEDBACK, "; say what to change")
 
 
 def check_n(n: int) -> int:

@@ -9,7 +9,7 @@ from typing import Sequence
 import numpy as np
 
 from gaitpref.language.base import (Candidate, ProposeMixin, Proposal, check_description,
-                                    check_n, text_seed)
+                                    check_feedback, check_n, text_seed)
 from gaitpref.language.feedback import apply_change, parse_feedback
 from gaitpref.language.library import Library, Neighbour, load_library
 from gaitpref.language.summaries import P_RANGE, V_RANGE, rank_by_target
@@ -126,11 +126,13 @@ class OfflinePrior(ProposeMixin):
         """Rules for the common words (faster, head up, trot...); feedback they do not cover
         moves the omega halfway toward the library's best guess for the feedback itself."""
         description = check_description(description)
-        feedback = check_description(feedback_text)
+        feedback = check_feedback(feedback_text)
         change = parse_feedback(feedback)
         if not change.empty:
             return apply_change(current_omega, change)
-        target = self.best_guess(f"{description}, {feedback}")
+        # Both parts are checked; together they may be longer than one field's limit.
+        near = self.library.nearest(f"{description}, {feedback}", self.embedder, self.settings.best_k)
+        target = self._weighted(near)[0]
         mid = (current_omega.deployed().to_array() + target.to_array()) / 2
         return self._round(mid[0], mid[1], target.gait)
 
