@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
+import sqlite3
 import subprocess
 import sys
 
 import pytest
 
 
-def _rank_all(client, s):
+def _rank_all(client, trial_id, s):
     ids = [c["id"] for c in s["candidates"]]
-    r = client.post(f"/api/sessions/{s['session_id']}/ranking", json={"order": [[i] for i in ids]})
+    r = client.post(f"/api/study/trials/{trial_id}/sets/{s['set']}/ranking",
+                    json={"order": [[i] for i in ids]})
     assert r.status_code == 200, r.text
 
 
@@ -30,7 +33,7 @@ def test_study_trial_and_report(server, client, tmp_path):
         # finals before the rankings / feedback: a conflict
         assert client.get(f"/api/study/trials/{tid}/finals").status_code == 409
         for s in trial["sets"]:
-            _rank_all(client, s)
+            _rank_all(client, tid, s)
         assert client.get(f"/api/study/trials/{tid}/finals").status_code == 409
         assert client.post(f"/api/study/trials/{tid}/feedback", json={"text": ""}).status_code == 400
         r = client.post(f"/api/study/trials/{tid}/feedback", json={"text": "slower and head down"})
@@ -85,3 +88,93 @@ def test_bad_study_files(tmp_path, text, message):
                            "import sys; from gaitpref.app.study import load_study; "
                            f"load_study({str(path)!r})"], capture_output=True, text=True)
     assert proc.returncode != 0 and message in proc.stderr
+
+
+BLINDING_WORDS = ("study-pl", "study-lgpl", "random", "offline", "uniform", "LGPL", "L2R")
+
+
+def _trial_row(server, trial_id):
+    conn = sqlite3.connect(f"file:{server.data_dir / 'gaitpref.sqlite3'}?mode=ro", uri=True)
+    conn.row_factory = sqlite3.Row
+    try:
+        trial = conn.execute("SELECT * FROM study_trials WHERE id = ?", (trial_id,)).fetchone()
+        results = {sid: [r["rollout"] for r in conn.execute(
+            "SELECT rollout FROM results WHERE session_id = ?", (sid,))]
+            for sid in (trial["lgpl_session"], trial["pl_session"])}
+        return dict(trial), results
+    finally:
+        conn.close()
+
+
+def test_study_is_blinded_and_a_done_trial_is_closed(server, client):
+    r = client.post("/api/study/trials", json={"participant": "p3", "description": "a playful dog"})
+    assert r.status_code == 201, r.text
+    trial, seen = r.json(), [r.text]
+    tid = trial["trial_id"]
+    row, _ = _trial_row(server, tid)
+    sessions = [row["lgpl_session"], row["pl_session"]]
+    # the participant is never given the sets' session ids ...
+    assert not any(sid in r.text for sid in sessions)
+    # ... and the sessions, asked for by id, do not say which method made them
+    views = [client.get(f"/api/sessions/{sid}").json() for sid in sessions]
+    for view in views:
+        text = json.dumps(view)
+        assert not [w for w in BLINDING_WORDS if w in text], text[:300]
+        assert all(c["rationale"] == "" for c in view["rounds"][0]["candidates"])
+    assert {k: views[0][k] for k in ("kind", "backend", "policy")} == \
+        {k: views[1][k] for k in ("kind", "backend", "policy")}
+
+    for s in trial["sets"]:
+        assert all(c["rationale"] == "" for c in s["candidates"])
+        ids = [c["id"] for c in s["candidates"]]
+        r = client.post(f"/api/study/trials/{tid}/sets/{s['set']}/ranking",
+                        json={"order": [[i] for i in ids]})
+        assert r.status_code == 200, r.text
+        seen.append(r.text)
+    r = client.post(f"/api/study/trials/{tid}/feedback", json={"text": "faster and head up"})
+    assert r.status_code == 200, r.text
+    seen.append(r.text)
+    r = client.get(f"/api/study/trials/{tid}/finals")
+    assert r.status_code == 200, r.text
+    finals = r.json()
+    seen.append(r.text)
+    seen += [client.get(f"/api/study/trials/{tid}/finals").text]
+
+    # no final behaviour can be matched to a set or a method by its rollout hash
+    row, results = _trial_row(server, tid)
+    hashes = [h for hs in results.values() for h in hs] + [row["l2r_rollout"], row["l2rf_rollout"]]
+    assert len(hashes) == 4
+    for text in seen:
+        assert not [h for h in hashes if h in text]
+        assert not [w for w in BLINDING_WORDS if w in text]
+    # each blinded label plays its method's rollout
+    method_rollout = {"LGPL": results[row["lgpl_session"]][-1], "PL": results[row["pl_session"]][-1],
+                      "L2R": row["l2r_rollout"], "L2RF": row["l2rf_rollout"]}
+    for label, method in zip(("1", "2", "3", "4"), json.loads(row["final_order"])):
+        b = next(b for b in finals["behaviours"] if b["label"] == label)
+        played = client.get(b["video_url"])
+        assert played.status_code == 200
+        assert played.content == client.get(f"/api/rollouts/{method_rollout[method]}/poses").content
+
+    ratings = {"ratings": {"1": 6, "2": 4, "3": 2, "4": 1}, "best": "1"}
+    r = client.post(f"/api/study/trials/{tid}/ratings", json=ratings)
+    assert r.status_code == 200, r.text
+    done, _ = _trial_row(server, tid)
+
+    # a completed trial takes nothing more: no second ratings, feedback or ranking
+    again = {"ratings": {"1": 1, "2": 1, "3": 1, "4": 7}, "best": "4"}
+    assert client.post(f"/api/study/trials/{tid}/ratings", json=again).status_code == 409
+    assert client.post(f"/api/study/trials/{tid}/feedback",
+                       json={"text": "much slower"}).status_code == 409
+    for s in trial["sets"]:
+        ids = [c["id"] for c in s["candidates"]]
+        r = client.post(f"/api/study/trials/{tid}/sets/{s['set']}/ranking",
+                        json={"order": [[i] for i in reversed(ids)]})
+        assert r.status_code == 409, r.text
+    for sid, s in zip(sessions, trial["sets"]):
+        ids = [c["id"] for c in client.get(f"/api/sessions/{sid}").json()["rounds"][0]["candidates"]]
+        r = client.post(f"/api/sessions/{sid}/ranking", json={"order": [[i] for i in reversed(ids)]})
+        assert r.status_code == 409, r.text
+        assert client.post(f"/api/sessions/{sid}/refine", json={}).status_code == 409
+    after, results_after = _trial_row(server, tid)
+    assert after == done and results_after == results

@@ -71,11 +71,16 @@ def rollout_urls(digest: str) -> dict:
             "rollout": digest}
 
 
-def candidate_json(row) -> dict:
+def is_study(session) -> bool:
+    return session["kind"].startswith("study")
+
+
+def candidate_json(row, blind: bool = False) -> dict:
+    """blind: a user-study set's candidate, without the rationale that names its source."""
     omega = Omega.from_sequence(json.loads(row["omega"]))
     return {"id": row["id"], "label": LABELS[row["idx"]], "index": row["idx"],
             "omega": omega.to_list(), "omega_words": describe(omega),
-            "rationale": row["rationale"], **rollout_urls(row["rollout"]),
+            "rationale": "" if blind else row["rationale"], **rollout_urls(row["rollout"]),
             "summary": json.loads(row["summary"])}
 
 
@@ -160,16 +165,23 @@ class App:
         session = self.store.session(session_id)
         return {"session_id": session_id, "round": round_, "description": session["description"],
                 "n": session["n"],
-                "candidates": [candidate_json(r) for r in self.store.candidates(session_id, round_)]}
+                "candidates": [candidate_json(r, is_study(session))
+                               for r in self.store.candidates(session_id, round_)]}
 
-    def require_session(self, session_id: str):
+    def require_session(self, session_id: str, study: bool = False):
+        """The session; a user-study set only when `study` (the study's own routes, which
+        keep its trial's rules: ranked once the finals are shown, closed once rated)."""
         session = self.store.session(session_id)
         if session is None:
             raise ApiError(404, f"no session {session_id!r}")
+        if is_study(session) and not study:
+            raise ApiError(409, "this session is a set of a user-study trial; it is ranked on "
+                                "the study page and cannot be changed here")
         return session
 
     def history(self, session_id: str) -> dict:
-        session = self.require_session(session_id)
+        session = self.require_session(session_id, study=True)
+        blind = is_study(session)
         rounds = []
         for r in self.store.rounds(session_id):
             rankings = self.store.rankings(session_id, r["round"])
@@ -177,7 +189,8 @@ class App:
             result = self.store.result_for(latest["id"]) if latest else None
             rounds.append({
                 "round": r["round"], "source": r["source"], "created": r["created"],
-                "candidates": [candidate_json(c) for c in self.store.candidates(session_id, r["round"])],
+                "candidates": [candidate_json(c, blind) for c in
+                               self.store.candidates(session_id, r["round"])],
                 "ranking": json.loads(latest["ranking"]) if latest else None,
                 "rankings": [{"order": json.loads(k["ranking"]), "created": k["created"]}
                              for k in rankings],
@@ -185,14 +198,16 @@ class App:
             })
         latest_result = self.store.latest_result(session_id)
         return {"session_id": session_id, "description": session["description"],
-                "n": session["n"], "backend": session["backend"], "policy": session["policy"],
-                "kind": session["kind"], "created": session["created"], "rounds": rounds,
+                "n": session["n"], "policy": session["policy"], "created": session["created"],
+                # a study set's method stays hidden from its participant
+                "backend": None if blind else session["backend"],
+                "kind": "study" if blind else session["kind"], "rounds": rounds,
                 "round": rounds[-1]["round"] if rounds else 0,
                 "result": result_json(latest_result) if latest_result else None}
 
     # ranking -> result ------------------------------------------------------------------------
-    def submit_ranking(self, session_id: str, order: list[list[str]]) -> dict:
-        self.require_session(session_id)
+    def submit_ranking(self, session_id: str, order: list[list[str]], study: bool = False) -> dict:
+        self.require_session(session_id, study)
         round_ = self.store.latest_round(session_id)
         cands = self.store.candidates(session_id, round_)
         groups = check_order(order, [c["id"] for c in cands])

@@ -280,10 +280,13 @@ class Store:
                              (trial_id,)).fetchone()
         return json.loads(row[0])
 
-    def set_ratings(self, trial_id: str, ratings: dict[str, int], best: str) -> None:
+    def set_ratings(self, trial_id: str, ratings: dict[str, int], best: str) -> bool:
+        """Complete the trial with its ratings; False if it was complete already."""
         with self._tx() as db:
-            db.execute("UPDATE study_trials SET ratings = ?, best = ?, completed = ? WHERE id = ?",
-                       (dumps(ratings), best, now(), trial_id))
+            cur = db.execute("UPDATE study_trials SET ratings = ?, best = ?, completed = ? "
+                             "WHERE id = ? AND completed IS NULL",
+                             (dumps(ratings), best, now(), trial_id))
+            return cur.rowcount == 1
 
 
 def _insert_round(db: sqlite3.Connection, session_id: str, round_: int, source: str,

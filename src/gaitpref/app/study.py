@@ -27,8 +27,9 @@ from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse
 
-from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RatingsRequest, TrialRequest)
-from gaitpref.app.server import App, ApiError, rollout_urls, static_dir
+from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RankingRequest, RatingsRequest,
+                                   TrialRequest)
+from gaitpref.app.server import App, ApiError, static_dir
 from gaitpref.errors import ConfigError
 from gaitpref.task.omega import Omega
 
@@ -66,6 +67,11 @@ def load_study(path: Path) -> StudyConfig:
 
 
 class Study:
+    """Blinding: the participant addresses a trial's sets by number, never by session id, and
+    sees no rationale; the final behaviours and L2R play from trial URLs that carry no rollout
+    hash, so none can be matched to a set (or a method) by its name. Once the finals are
+    shown the rankings and feedback are fixed; once rated, the trial takes nothing more."""
+
     def __init__(self, app: App, config: StudyConfig) -> None:
         self.app = app
         self.store = app.store
@@ -77,33 +83,54 @@ class Study:
             raise ApiError(404, f"no trial {trial_id!r}")
         return row
 
+    def _open(self, trial_id: str, what: str):
+        """The trial, if it still takes `what` (rankings, feedback)."""
+        trial = self._trial(trial_id)
+        if trial["completed"] is not None:
+            raise ApiError(409, f"this trial is complete; it takes no more {what}")
+        if trial["final_order"] is not None:
+            raise ApiError(409, f"the final behaviours have been shown; this trial takes no "
+                                f"more {what}")
+        return trial
+
     def start(self, participant: str, description: str) -> dict:
         n = self.config.n
         lgpl = self.app.create_session(description, n, self.app.settings.backend, kind="study-lgpl")
         pl = self.app.create_session(description, n, "random", kind="study-pl")
         l2r = self.app.pipeline.generator().best_guess(description)
         stored = self.app.pipeline.simulate([l2r])[0]
-        trial_id = "t" + secrets.token_hex(5)
+        trial_id = "t" + secrets.token_hex(8)
         sets = [("LGPL", lgpl), ("PL", pl)]
         random.SystemRandom().shuffle(sets)
         self.store.add_trial(trial_id, participant, description, lgpl["session_id"],
                              pl["session_id"], [m for m, _ in sets], l2r.to_list(), stored.hash,
                              stored.summary)
         return {"trial_id": trial_id, "description": description,
-                "sets": [{"set": i + 1, "session_id": s["session_id"], "candidates": s["candidates"]}
+                "sets": [{"set": i + 1, "candidates": s["candidates"]}
                          for i, (_, s) in enumerate(sets)],
-                "l2r": rollout_urls(stored.hash)}
+                "l2r": trial_urls(trial_id, "l2r")}
+
+    def _set_session(self, trial, set_number: int) -> str:
+        order = json.loads(trial["set_order"])
+        if not 1 <= set_number <= len(order):
+            raise ApiError(404, f"trial {trial['id']} has sets 1 to {len(order)}, not {set_number}")
+        return trial["lgpl_session"] if order[set_number - 1] == "LGPL" else trial["pl_session"]
+
+    def rank_set(self, trial_id: str, set_number: int, order: list[list[str]]) -> dict:
+        trial = self._open(trial_id, "rankings")
+        session_id = self._set_session(trial, set_number)
+        result = self.app.submit_ranking(session_id, order, study=True)
+        return {"trial_id": trial_id, "set": set_number, "round": result["round"], "ranked": True}
 
     def feedback(self, trial_id: str, text: str) -> dict:
-        trial = self._trial(trial_id)
+        trial = self._open(trial_id, "feedback")
         current = Omega.from_sequence(json.loads(trial["l2r_omega"]))
         revised = self.app.pipeline.generator().revise(trial["description"], current, text)
         stored = self.app.pipeline.simulate([revised.deployed()])[0]
         self.store.set_feedback(trial_id, text, revised.to_list(), stored.hash, stored.summary)
-        return {"trial_id": trial_id, **rollout_urls(stored.hash)}
+        return {"trial_id": trial_id, "revised": True}
 
-    def finals(self, trial_id: str) -> dict:
-        trial = self._trial(trial_id)
+    def _rollouts(self, trial) -> dict[str, str]:
         rollouts = {}
         for method, sid in (("LGPL", trial["lgpl_session"]), ("PL", trial["pl_session"])):
             result = self.store.latest_result(sid)
@@ -113,17 +140,34 @@ class Study:
         if trial["l2rf_rollout"] is None:
             raise ApiError(409, "give your feedback on the first behaviour first")
         rollouts["L2R"], rollouts["L2RF"] = trial["l2r_rollout"], trial["l2rf_rollout"]
+        return rollouts
+
+    def finals(self, trial_id: str) -> dict:
+        trial = self._trial(trial_id)
+        self._rollouts(trial)  # everything ranked and revised?
         order = json.loads(trial["final_order"]) if trial["final_order"] else None
         if order is None:
             order = list(METHODS)
             random.SystemRandom().shuffle(order)
             order = self.store.fix_final_order(trial_id, order)
         return {"trial_id": trial_id, "description": trial["description"],
-                "behaviours": [{"label": str(i + 1), **rollout_urls(rollouts[m])}
-                               for i, m in enumerate(order)]}
+                "behaviours": [{"label": str(i + 1), **trial_urls(trial_id, f"finals/{i + 1}")}
+                               for i in range(len(order))]}
+
+    def rollout_of(self, trial_id: str, which: str) -> str:
+        """The rollout behind a trial URL: "l2r", or a final's label once the finals are shown."""
+        trial = self._trial(trial_id)
+        if which == "l2r":
+            return trial["l2r_rollout"]
+        order = json.loads(trial["final_order"]) if trial["final_order"] else []
+        if which not in [str(i + 1) for i in range(len(order))]:
+            raise ApiError(404, f"trial {trial_id} has no final behaviour {which!r} (yet)")
+        return self._rollouts(trial)[order[int(which) - 1]]
 
     def rate(self, trial_id: str, ratings: dict[str, int], best: str) -> dict:
         trial = self._trial(trial_id)
+        if trial["completed"] is not None:
+            raise ApiError(409, "this trial is rated already; ratings are given once")
         if not trial["final_order"]:
             raise ApiError(409, "watch the final behaviours first")
         order = json.loads(trial["final_order"])
@@ -133,13 +177,20 @@ class Study:
         if best not in labels:
             raise ApiError(400, f"best must be one of {', '.join(labels)}, got {best!r}")
         by_method = {order[int(k) - 1]: v for k, v in ratings.items()}
-        self.store.set_ratings(trial_id, by_method, order[int(best) - 1])
+        if not self.store.set_ratings(trial_id, by_method, order[int(best) - 1]):
+            raise ApiError(409, "this trial is rated already; ratings are given once")
         return {"trial_id": trial_id, "done": True}
+
+
+def trial_urls(trial_id: str, which: str) -> dict:
+    base = f"/api/study/trials/{trial_id}/{which}"
+    return {"video_url": f"{base}/poses", "poses_url": f"{base}/poses", "mp4_url": f"{base}/video.mp4"}
 
 
 def attach_study(app: FastAPI, path: Path) -> Study:
     config = load_study(path)
-    study = Study(app.state.gaitpref, config)
+    state = app.state.gaitpref
+    study = Study(state, config)
     app.state.study = study
 
     @app.get("/study", include_in_schema=False)
@@ -155,6 +206,10 @@ def attach_study(app: FastAPI, path: Path) -> Study:
         out = await run_in_threadpool(study.start, body.participant, body.description)
         return JSONResponse(out, status_code=201)
 
+    @app.post("/api/study/trials/{trial_id}/sets/{set_number}/ranking")
+    async def rank_set(trial_id: str, set_number: int, body: RankingRequest):
+        return await run_in_threadpool(study.rank_set, trial_id, set_number, body.order)
+
     @app.post("/api/study/trials/{trial_id}/feedback")
     async def feedback(trial_id: str, body: FeedbackRequest):
         return await run_in_threadpool(study.feedback, trial_id, body.text)
@@ -166,5 +221,28 @@ def attach_study(app: FastAPI, path: Path) -> Study:
     @app.post("/api/study/trials/{trial_id}/ratings")
     async def rate(trial_id: str, body: RatingsRequest):
         return await run_in_threadpool(study.rate, trial_id, body.ratings, body.best)
+
+    def _rollout(trial_id: str, which: str) -> str:
+        digest = study.rollout_of(trial_id, which)
+        if not state.pipeline.rollout_exists(digest):
+            raise ApiError(404, "this behaviour's rollout is missing from the data directory")
+        return digest
+
+    @app.get("/api/study/trials/{trial_id}/l2r/poses")
+    @app.get("/api/study/trials/{trial_id}/finals/{label}/poses")
+    def trial_poses(trial_id: str, label: str = "l2r"):
+        digest = _rollout(trial_id, label)
+        return FileResponse(state.pipeline.poses_path(digest), media_type="application/json",
+                            headers={"Cache-Control": "no-store"})
+
+    @app.get("/api/study/trials/{trial_id}/l2r/video.mp4")
+    @app.get("/api/study/trials/{trial_id}/finals/{label}/video.mp4")
+    def trial_video(trial_id: str, label: str = "l2r"):
+        digest = _rollout(trial_id, label)
+        try:
+            path = state.pipeline.video_path(digest, render=True)
+        except Exception as exc:  # no GL here, say so rather than 500
+            raise ApiError(503, f"the video could not be rendered on this machine: {exc}") from None
+        return FileResponse(path, media_type="video/mp4", headers={"Cache-Control": "no-store"})
 
     return study

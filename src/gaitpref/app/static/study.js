@@ -36,7 +36,7 @@ async function renderSets() {
   const box = $("#sets"); box.innerHTML = "";
   for (const set of trial.sets) {
     const h = document.createElement("h3"); h.textContent = `Set ${set.set}`;
-    const ol = document.createElement("ol"); ol.className = "cards"; ol.dataset.session = set.session_id;
+    const ol = document.createElement("ol"); ol.className = "cards"; ol.dataset.set = String(set.set);
     set.candidates.forEach((c, i) => {
       const li = document.createElement("li"); li.className = "card"; li.dataset.id = c.id;
       li.innerHTML = `<div class="card-head"><span class="label">${c.label}</span></div>
@@ -74,7 +74,7 @@ async function begin(ev) {
 async function submitRankings() {
   await step("Learning from your rankings", async () => {
     for (const ol of document.querySelectorAll("#sets ol")) {
-      await api("POST", `/api/sessions/${ol.dataset.session}/ranking`, { order: orderOf(ol) });
+      await api("POST", `/api/study/trials/${trial.trial_id}/sets/${ol.dataset.set}/ranking`, { order: orderOf(ol) });
     }
     show("#feedback");
     await play($("#l2r-canvas"), trial.l2r.video_url);
