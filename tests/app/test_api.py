@@ -268,3 +268,19 @@ def test_reranking_a_round_replaces_its_result(client):
     assert h["rounds"][0]["ranking"] == [[b], [a]]
     assert h["result"]["omega"] == pytest.approx(r2["omega"])
     assert r1["round"] == r2["round"] == 1
+
+
+def test_public_listings_give_out_no_session_ids(client):
+    """A session id is the key to change that session (rank, refine, save): the library,
+    which anyone who can reach the server may read, must not list it."""
+    data = client.post("/api/sessions", json={"description": "a cheeky dog", "n": 2}).json()
+    sid, (a, b) = data["session_id"], _ids(data)
+    assert len(sid) >= 32 and int(sid, 16) >= 0  # 128 random bits, not guessable
+    assert client.post(f"/api/sessions/{sid}/ranking", json={"order": [[a], [b]]}).status_code == 200
+    r = client.post("/api/behaviours", json={"name": "cheeky", "session_id": sid})
+    assert r.status_code == 201, r.text
+    bid = r.json()["id"]
+    for response in (r, client.get("/api/behaviours"), client.get(f"/api/behaviours/{bid}"),
+                     client.get(f"/api/behaviours/{bid}/export")):
+        assert response.status_code in (200, 201)
+        assert sid not in response.text and "session_id" not in response.text, response.text[:200]

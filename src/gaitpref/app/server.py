@@ -96,8 +96,8 @@ def result_json(row) -> dict:
 
 def behaviour_json(row) -> dict:
     deployed = Omega.from_sequence(json.loads(row["omega_deployed"]))
-    return {"id": row["id"], "name": row["name"], "session_id": row["session_id"],
-            "round": row["round"], "description": row["description"],
+    # No session id: the library is public, and a session id is the key to change it.
+    return {"id": row["id"], "name": row["name"], "round": row["round"], "description": row["description"],
             "omega": json.loads(row["omega"]), "omega_deployed": deployed.to_list(),
             "omega_words": describe(deployed), "uncertainty": json.loads(row["uncertainty"]),
             **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"]),
@@ -151,7 +151,9 @@ class App:
     def create_session(self, description: str, n: int, backend: str, kind: str = "interactive") -> dict:
         proposals = self.pipeline.propose(description, n, seed=0, backend=backend)
         candidates = self._simulate_candidates(proposals)
-        session_id = secrets.token_hex(6)
+        # The id is the session's only key (whoever has it may rank, refine and save): 128
+        # random bits, and never listed anywhere public.
+        session_id = secrets.token_hex(16)
         self.store.create_session(session_id, description, n, backend, self.settings.policy, kind,
                                   candidates)
         return self.round_json(session_id, 1)
@@ -425,7 +427,7 @@ def create_app(settings: Settings) -> FastAPI:
                "omega": b["omega"], "omega_deployed": b["omega_deployed"],
                "omega_words": b["omega_words"], "components": list(COMPONENTS),
                "uncertainty": b["uncertainty"], "summary": b["summary"], "policy": settings.policy,
-               "session_id": b["session_id"], "round": b["round"], "created": b["created"],
+               "round": b["round"], "created": b["created"],
                "rollout": b["rollout"]}
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in b["name"])[:60] or "behaviour"
         return Response(json.dumps(doc, indent=2) + "\n", media_type="application/json",
