@@ -81,7 +81,7 @@ def test_whole_loop(client):
     _check_poses(client, learned["video_url"], model)
 
     # refine: a new round centred on what was learned
-    r = client.post(f"/api/sessions/{sid}/refine")
+    r = client.post(f"/api/sessions/{sid}/refine", json={})
     assert r.status_code == 200, r.text
     second = r.json()
     _check_round(second, 4, 2)
@@ -181,7 +181,8 @@ def test_malformed_bodies(client, raw, ctype):
 
 
 def test_oversized_body(client):
-    r = client.post("/api/sessions", content=b'{"description": "' + b"x" * 70000 + b'"}')
+    r = client.post("/api/sessions", content=b'{"description": "' + b"x" * 70000 + b'"}',
+                    headers={"content-type": "application/json"})
     assert r.status_code == 413 and "limit" in r.json()["error"]
 
 
@@ -229,7 +230,7 @@ def test_unknown_ids_and_state_errors(client, session_round):
     sid = session_round["session_id"]
     # refine or save before any ranking of the session: a conflict, not a crash
     fresh = client.post("/api/sessions", json={"description": "a bored dog", "n": 2}).json()
-    r = client.post(f"/api/sessions/{fresh['session_id']}/refine")
+    r = client.post(f"/api/sessions/{fresh['session_id']}/refine", json={})
     assert r.status_code == 409 and "rank" in r.json()["error"]
     r = client.post("/api/behaviours", json={"name": "x", "session_id": fresh["session_id"]})
     assert r.status_code == 409

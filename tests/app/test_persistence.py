@@ -77,7 +77,7 @@ def test_kill_between_ranking_and_refine_then_restart(tmp_path):
             for cand in after["rounds"][0]["candidates"]:
                 assert c.get(cand["video_url"]).status_code == 200
             # refine goes on from the stored result
-            r = c.post(f"/api/sessions/{sid}/refine")
+            r = c.post(f"/api/sessions/{sid}/refine", json={})
             assert r.status_code == 200, r.text
             assert r.json()["round"] == 2
             assert r.json()["candidates"][0]["omega"] == learned["omega_deployed"]
@@ -87,7 +87,7 @@ def test_kill_between_ranking_and_refine_then_restart(tmp_path):
             assert h["rounds"][0]["ranking"] == other_order
             assert h["rounds"][0]["result"] is not None, "the cut-off fit was not recovered"
             assert h["result"]["round"] == 1
-            r = c.post(f"/api/sessions/{oid}/refine")
+            r = c.post(f"/api/sessions/{oid}/refine", json={})
             assert r.status_code == 200, r.text
             h = c.get(f"/api/sessions/{oid}").json()
             assert h["rounds"][0]["result"] is not None and len(h["rounds"]) == 2

@@ -403,7 +403,7 @@ def create_app(settings: Settings) -> FastAPI:
         return await run_in_threadpool(state.submit_ranking, session_id, body.order)
 
     @app.post("/api/sessions/{session_id}/refine")
-    async def refine(session_id: str, body: EmptyRequest | None = None):
+    async def refine(session_id: str, body: EmptyRequest):
         return await run_in_threadpool(state.refine, session_id)
 
     @app.get("/api/behaviours")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from gaitpref.language.config import BACKENDS  # stdlib-only module: still a light import
@@ -58,6 +59,14 @@ def run(args: argparse.Namespace) -> int:
         from gaitpref.app.study import load_study
 
         load_study(args.study)  # a bad file fails now, before the models load
+    from gaitpref.app.guard import allowed_hosts  # light: stdlib and starlette's types
+
+    hosts = allowed_hosts(args.host)
+    if hosts is None:
+        print(f"gaitpref serve: warning: --host {args.host} is not a loopback address: anyone who "
+              "can reach this machine can use the app, read the saved behaviours and change any "
+              "session whose id they learn (there is no login); keep to a trusted network",
+              file=sys.stderr, flush=True)
     os.environ.setdefault("MUJOCO_GL", "egl")
     data_dir = (args.data_dir or default_data_dir()).expanduser()
     try:
@@ -88,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         attach_study(app, args.study)
         print(f"gaitpref serve: user study from {args.study}; participants open /study", flush=True)
     print(f"gaitpref serve: data in {data_dir}, database {settings.db}", flush=True)
-    config = uvicorn.Config(RequestGuard(app, MAX_BODY), host=args.host, port=args.port, log_level=args.log_level,
+    config = uvicorn.Config(RequestGuard(app, MAX_BODY, hosts), host=args.host, port=args.port, log_level=args.log_level,
                             access_log=False)
     server = uvicorn.Server(config)
     _announce(server, args.host)

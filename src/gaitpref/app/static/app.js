@@ -307,7 +307,7 @@ async function refine() {
   await busyDo(async () => {
     progress("Simulating candidates around what was learned");
     setPaused(true);
-    const data = await api("POST", `/api/sessions/${state.session}/refine`);
+    const data = await api("POST", `/api/sessions/${state.session}/refine`, {});
     setPaused(false);
     await showRound(data, null);
     $("#rank").scrollIntoView({ behavior: "smooth", block: "start" });
