@@ -301,6 +301,8 @@ def _is_hex(text: str) -> bool:
 
 
 def error_response(status: int, message: str, headers: dict | None = None) -> JSONResponse:
+    # A message may quote input; a lone surrogate in it must not turn the 4xx into a 500.
+    message = message.encode("utf-8", "backslashreplace").decode("utf-8")
     return JSONResponse({"error": message}, status_code=status, headers=headers)
 
 

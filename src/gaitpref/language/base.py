@@ -83,7 +83,9 @@ MAX_FEEDBACK = 500
 
 def check_text(value: object, what: str, limit: int, empty_hint: str = "") -> str:
     """User text, checked the one way wherever it enters (the CLI, the app, the study): a str,
-    runs of whitespace collapsed to one space, not empty, at most `limit` characters."""
+    runs of whitespace collapsed to one space, not empty, at most `limit` characters, and
+    only Unicode characters: no lone UTF-16 surrogate (JSON's "\\ud800" decodes to one, and so
+    does a non-UTF-8 byte in argv), which SQLite, the tokenizer and HTTP clients cannot encode."""
     if value is None:
         raise LanguageError(f"{what} is missing")
     if not isinstance(value, str):
@@ -93,6 +95,11 @@ def check_text(value: object, what: str, limit: int, empty_hint: str = "") -> st
         raise LanguageError(f"{what} is empty{empty_hint}")
     if len(text) > limit:
         raise LanguageError(f"{what} is {len(text)} characters; the limit is {limit}")
+    bad = next((i for i, ch in enumerate(text) if "\ud800" <= ch <= "\udfff"), None)
+    if bad is not None:
+        raise LanguageError(f"{what} is not valid text: character {bad + 1} is a lone surrogate "
+                            f"(U+{ord(text[bad]):04X}), half of a UTF-16 pair or a byte that is "
+                            "not UTF-8")
     return text
 
 
