@@ -3,7 +3,10 @@ client, can send it; each against the real server on loopback."""
 
 from __future__ import annotations
 
+import select
+import socket
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
@@ -118,3 +121,122 @@ def test_deep_nesting_is_a_clean_400(server, client, body):
         assert "nested too deeply" in r.json()["error"]
     log = _log_after(server, offset)
     assert "Traceback" not in log and "RecursionError" not in log, log[-2000:]
+
+
+def _rss_mb(pid: int) -> float:
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError("no VmRSS")
+
+
+def _connect(server) -> socket.socket:
+    return socket.create_connection(("127.0.0.1", server.port), timeout=30)
+
+
+def _status(raw: bytes) -> int:
+    return int(raw.split(b" ", 2)[1]) if raw.startswith(b"HTTP/1.1 ") else 0
+
+
+def test_huge_chunked_body_is_refused_early(server):
+    """300 MB sent chunked (no Content-Length to refuse it by): the server reads up to its
+    64 KB limit, answers 413 and closes; it neither buffers the body nor drains it."""
+    rss_before = _rss_mb(server.proc.pid)
+    s = _connect(server)
+    s.sendall(b"POST /api/sessions HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+              b"Transfer-Encoding: chunked\r\n\r\n")
+    piece = 1 << 16
+    chunk = b"%x\r\n" % piece + b"x" * piece + b"\r\n"
+    sent, total, peak = 0, 300 << 20, rss_before
+    s.settimeout(5)  # a server that stops reading without answering blocks sendall
+    while sent < total:
+        readable, _, _ = select.select([s], [], [], 0)
+        if readable:
+            break
+        try:
+            s.sendall(chunk)
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            break
+        sent += piece
+        if sent % (8 << 20) == 0:
+            peak = max(peak, _rss_mb(server.proc.pid))
+    s.settimeout(10)
+    raw, closed = b"", False
+    try:
+        while not closed:
+            data = s.recv(4096)
+            raw += data
+            closed = not data
+    except ConnectionResetError:
+        closed = True
+    except TimeoutError:
+        pass
+    s.close()
+    peak = max(peak, _rss_mb(server.proc.pid))
+    assert _status(raw) == 413, raw[:300]
+    assert b"limit" in raw
+    assert closed, "the connection was left open to take the rest of the body"
+    assert sent < 64 << 20, f"the server went on reading: {sent >> 20} MB sent"
+    assert peak - rss_before < 64, f"RSS {rss_before:.0f} -> {peak:.0f} MB"
+    assert httpx.get(server.url + "/api/health", timeout=30).status_code == 200
+
+
+def test_client_leaving_mid_body_logs_nothing(server):
+    offset = server.log.stat().st_size
+    for _ in range(3):
+        s = _connect(server)
+        s.sendall(b"POST /api/sessions HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json"
+                  b"\r\nContent-Length: 5000\r\n\r\n" + b'{"description": "a do')
+        time.sleep(0.2)
+        s.close()
+    time.sleep(1.0)
+    assert httpx.get(server.url + "/api/health", timeout=30).status_code == 200
+    log = _log_after(server, offset)
+    assert "Traceback" not in log and "Exception" not in log and "ERROR" not in log, log[-2000:]
+
+
+REQUEST_TIMEOUT = 10  # seconds: gaitpref.app.guard.REQUEST_TIMEOUT
+KEEP_ALIVE = 5  # seconds: uvicorn's timeout_keep_alive, as serve sets it
+
+
+def _held_open(server, first: bytes, drip: bytes, limit: float) -> float:
+    """Seconds until the server closes a connection that sent `first` and then one `drip`
+    every 0.5 s (nothing, for b""); `limit` if it is still open then."""
+    s = _connect(server)
+    t0 = time.monotonic()
+    try:
+        if first:
+            s.sendall(first)
+        while time.monotonic() - t0 < limit:
+            readable, _, _ = select.select([s], [], [], 0.5)
+            if readable:
+                while s.recv(65536):  # a response (e.g. 408) then the close
+                    pass
+                return time.monotonic() - t0
+            if drip:
+                s.sendall(drip)
+    except (BrokenPipeError, ConnectionResetError):
+        return time.monotonic() - t0
+    finally:
+        s.close()
+    return limit
+
+
+def test_idle_and_trickling_connections_are_closed(server):
+    limit = REQUEST_TIMEOUT + 10
+    cases = {
+        "idle": (b"", b""),
+        "trickled head": (b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n", b"X-Slow: 1\r\n"),
+        "trickled body": (b"POST /api/sessions HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: "
+                          b"application/json\r\nContent-Length: 4000\r\n\r\n", b" "),
+        "kept alive": (b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", b""),
+    }
+    with ThreadPoolExecutor(len(cases)) as pool:
+        futures = {name: pool.submit(_held_open, server, first, drip, limit)
+                   for name, (first, drip) in cases.items()}
+        held = {name: f.result() for name, f in futures.items()}
+    # "kept alive" got its response at once, then uvicorn's keep-alive closed it
+    assert KEEP_ALIVE - 1 < held["kept alive"] < KEEP_ALIVE + 3, held
+    for name in ("idle", "trickled head", "trickled body"):
+        assert 1 < held[name] < REQUEST_TIMEOUT + 3, held
+    assert httpx.get(server.url + "/api/health", timeout=30).status_code == 200

@@ -107,3 +107,50 @@ class RequestGuard:
                                             f"{self.max_body}", close=True)
                 return
         await self.app(scope, receive, send)
+
+
+# connections -------------------------------------------------------------------------------------
+REQUEST_TIMEOUT = 10.0  # seconds for a whole request (head and body, at most 64 KB) to arrive
+KEEP_ALIVE = 5  # seconds an idle connection is kept between requests (uvicorn's default)
+
+
+def deadline_protocol(request_timeout: float = REQUEST_TIMEOUT):
+    """uvicorn's h11 protocol with one more timeout: a request must arrive whole within
+    `request_timeout` of the connection opening or of the previous response, else the
+    connection is closed. uvicorn has none: its timeout_keep_alive is armed only once a
+    response is complete (uvicorn/protocols/http/h11_impl.py, on_response_complete; not in
+    connection_made) and every byte received cancels it (data_received), so a connection that
+    sends nothing, or a byte at a time, is held for ever (the request-start and request-complete
+    timeouts of uvicorn issue #157 are still open). An ASGI middleware cannot close it: the app
+    is called only once the head has been parsed."""
+    import h11
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    class DeadlineH11Protocol(H11Protocol):
+        _deadline = None
+
+        def connection_made(self, transport) -> None:
+            super().connection_made(transport)
+            self._arm()
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            self._arm()  # the next request's time starts now
+
+        def connection_lost(self, exc) -> None:
+            if self._deadline is not None:
+                self._deadline.cancel()
+            super().connection_lost(exc)
+
+        def _arm(self) -> None:
+            if self._deadline is not None:
+                self._deadline.cancel()
+            self._deadline = self.loop.call_later(request_timeout, self._timed_out)
+
+        def _timed_out(self) -> None:
+            # IDLE: no request yet (or a partial head); SEND_BODY: the body is still coming.
+            # DONE: the request is in and the app is working on it, which takes its own time.
+            if self.conn.their_state in (h11.IDLE, h11.SEND_BODY) and not self.transport.is_closing():
+                self.transport.close()
+
+    return DeadlineH11Protocol

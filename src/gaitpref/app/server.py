@@ -346,15 +346,17 @@ def create_app(settings: Settings) -> FastAPI:
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
         message = exc.detail if isinstance(exc.detail, str) else "request failed"
+        headers = None
         if exc.status_code == 404 and message == "Not Found":
             message = f"no such resource: {request.url.path}"
         elif exc.status_code == 405:
             message = f"{request.method} is not allowed on {request.url.path}"
-        elif exc.status_code == 413:
+        elif exc.status_code == 413:  # FastAPI stopped reading a chunked body at the limit
             message = f"request body is over the limit of {MAX_BODY} bytes"
+            headers = {"Connection": "close"}  # else uvicorn reads (and drops) the rest of it
         elif exc.status_code == 400 and message == "There was an error parsing the body":
             message = _body_problem(exc)
-        return error_response(exc.status_code, message)
+        return error_response(exc.status_code, message, headers)
 
     @app.exception_handler(GaitprefError)
     async def _gaitpref(request: Request, exc: GaitprefError):

@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
     import uvicorn
 
-    from gaitpref.app.guard import RequestGuard
+    from gaitpref.app.guard import KEEP_ALIVE, RequestGuard, deadline_protocol
     from gaitpref.app.server import MAX_BODY, Settings, create_app
 
     settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
@@ -97,8 +97,9 @@ def run(args: argparse.Namespace) -> int:
         attach_study(app, args.study)
         print(f"gaitpref serve: user study from {args.study}; participants open /study", flush=True)
     print(f"gaitpref serve: data in {data_dir}, database {settings.db}", flush=True)
-    config = uvicorn.Config(RequestGuard(app, MAX_BODY, hosts), host=args.host, port=args.port, log_level=args.log_level,
-                            access_log=False)
+    config = uvicorn.Config(RequestGuard(app, MAX_BODY, hosts), host=args.host, port=args.port,
+                            log_level=args.log_level, access_log=False,
+                            http=deadline_protocol(), timeout_keep_alive=KEEP_ALIVE)
     server = uvicorn.Server(config)
     _announce(server, args.host)
     server.run()
