@@ -23,8 +23,10 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, data_dir: Path, port: int | None = None, extra: list[str] | None = None):
+    def __init__(self, data_dir: Path, port: int | None = None, extra: list[str] | None = None,
+                 env: dict[str, str] | None = None):
         self.data_dir = Path(data_dir)
+        self.env = env or {}
         self.port = port or free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.extra = extra or []
@@ -35,6 +37,7 @@ class Server:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         env = dict(os.environ)
         env.setdefault("MUJOCO_GL", "egl")
+        env.update(self.env)
         self._log = open(self.log, "ab")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "gaitpref.cli.main", "serve", "--host", "127.0.0.1",

@@ -3,10 +3,13 @@ client, can send it; each against the real server on loopback."""
 
 from __future__ import annotations
 
+import json
 import select
 import socket
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import httpx
 import pytest
@@ -240,3 +243,57 @@ def test_idle_and_trickling_connections_are_closed(server):
     for name in ("idle", "trickled head", "trickled body"):
         assert 1 < held[name] < REQUEST_TIMEOUT + 3, held
     assert httpx.get(server.url + "/api/health", timeout=30).status_code == 200
+
+
+KEY = "sk-test-0123456789abcdefSECRETKEY"
+PASSWORD = "hunter2pass"
+
+
+class _EchoingLLM(BaseHTTPRequestHandler):
+    """An OpenAI-compatible server that refuses every request and echoes what it was sent,
+    headers included (some proxies and servers do)."""
+
+    status = 400
+
+    def do_POST(self):
+        self.rfile.read(int(self.headers.get("content-length") or 0))
+        echo = "; ".join(f"{k}: {v}" for k, v in self.headers.items())
+        body = json.dumps({"error": {"message": f"bad request to {self.path}, headers {echo}",
+                                     "type": "invalid_request_error"}}).encode()
+        self.send_response(type(self).status)
+        self.send_header("content-type", "application/json")
+        self.send_header("content-length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture()
+def echoing_llm():
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), _EchoingLLM)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield httpd
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def test_an_llm_error_never_puts_credentials_in_the_502(tmp_path, echoing_llm):
+    port = echoing_llm.server_address[1]
+    env = {"OPENAI_API_KEY": KEY, "GAITPREF_LLM_CACHE": "off", "GAITPREF_LLM_MAX_RETRIES": "0",
+           "GAITPREF_LLM_BASE_URL": f"http://pupper:{PASSWORD}@127.0.0.1:{port}/v1"}
+    srv = Server(tmp_path / "data", extra=["--backend", "openai"], env=env).start()
+    try:
+        with srv.client() as c:
+            for status in (400, 401):  # a refused request, a refused key
+                _EchoingLLM.status = status
+                r = c.post("/api/sessions", json={"description": "a happy dog", "n": 2})
+                assert r.status_code == 502, r.text
+                message = r.json()["error"]
+                assert "language backend" in message
+                for secret in (KEY, KEY[:12], PASSWORD, "Bearer", "uthorization"):
+                    assert secret not in r.text, (secret, r.text)
+    finally:
+        srv.stop()

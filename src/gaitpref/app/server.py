@@ -306,6 +306,22 @@ def error_response(status: int, message: str, headers: dict | None = None) -> JS
     return JSONResponse({"error": message}, status_code=status, headers=headers)
 
 
+def llm_failure(exc: Exception) -> str:
+    """What went wrong with the LLM, in words of the app's own: an upstream message can hold
+    the base URL's credentials or the request's headers (some servers echo Authorization), so
+    none of its text reaches an HTTP client; the operator finds it in the log."""
+    from gaitpref.language import errors
+
+    for kind, words in ((errors.LLMAuthError, "the LLM server rejected the API key"),
+                        (errors.LLMTimeoutError, "the LLM server did not answer in time"),
+                        (errors.LLMConnectionError, "the LLM server could not be reached"),
+                        (errors.LLMRefusalError, "the model declined to answer"),
+                        (errors.LLMResponseError, "the model gave no usable answer")):
+        if isinstance(exc, kind):
+            return words
+    return "the LLM server refused or failed the request"
+
+
 def _body_problem(exc: Exception) -> str:
     """FastAPI answers 400 "There was an error parsing the body" for any failure reading or
     decoding the body (fastapi/routing.py, get_request_handler); say which."""
@@ -363,7 +379,9 @@ def create_app(settings: Settings) -> FastAPI:
         from gaitpref.language.errors import LLMError
 
         if isinstance(exc, LLMError):  # the language model failed, not the request
-            return error_response(502, f"the language backend failed: {exc}")
+            log.warning("language backend failed on %s: %s", request.url.path, exc)
+            return error_response(502, f"the language backend failed: {llm_failure(exc)}; the "
+                                       "server's log has the details")
         return error_response(400, str(exc))
 
     @app.exception_handler(Exception)
