@@ -4,6 +4,7 @@ it was."""
 
 from __future__ import annotations
 
+import os
 import sqlite3
 import threading
 import time
@@ -92,5 +93,65 @@ def test_kill_between_ranking_and_refine_then_restart(tmp_path):
             h = c.get(f"/api/sessions/{oid}").json()
             assert h["rounds"][0]["result"] is not None and len(h["rounds"]) == 2
             assert c.get(f"/api/sessions/{sid}").json()["rounds"][0]["ranking"] == order
+    finally:
+        srv.stop()
+
+
+def _unfinished(rollouts) -> list[str]:
+    """Entries of the rollout directory that are not a whole rollout."""
+    out = []
+    for entry in os.scandir(rollouts):
+        try:
+            names = set(os.listdir(entry.path)) if entry.is_dir() else set()
+        except FileNotFoundError:  # renamed into place meanwhile
+            continue
+        whole = {"trajectory.npz", "poses.json", "summary.json"} <= names
+        if entry.name.startswith(".") or not whole or any("tmp" in n for n in names):
+            out.append(entry.name)
+    return out
+
+
+def test_kill_mid_write_leaves_no_half_rollout(tmp_path):
+    data = tmp_path / "data"
+    rollouts = data / "rollouts"
+    srv = Server(data).start()
+    caught: list[str] = []
+    try:
+        for attempt in range(3):  # catch the server between a rollout's first and last file
+            done = threading.Event()
+
+            def post(description=f"a dog in a hurry, take {attempt}"):
+                try:
+                    httpx.post(f"{srv.url}/api/sessions", json={"description": description, "n": 9},
+                               timeout=120)
+                except httpx.HTTPError:
+                    pass
+                done.set()
+
+            t = threading.Thread(target=post)
+            t.start()
+            while not done.is_set() and not caught:
+                caught = _unfinished(rollouts)
+            if caught:
+                srv.kill()
+            t.join(timeout=120)
+            if caught:
+                break
+        assert caught, "never caught a rollout being written"
+    finally:
+        srv.stop()
+    # what an older server leaves too: a half directory and a render's temp file
+    legacy = rollouts / ("ab" * 12)
+    legacy.mkdir()
+    (legacy / "trajectory.npz").write_bytes(b"half")
+    (legacy / "video.tmp.mp4").write_bytes(b"half")
+    srv = Server(data, port=srv.port).start()
+    try:
+        assert _unfinished(rollouts) == [], (caught, _unfinished(rollouts))
+        assert not legacy.exists()
+        with srv.client() as c:  # and it goes on working
+            r = c.post("/api/sessions", json={"description": "a dog in a hurry, take 0", "n": 2})
+            assert r.status_code == 201, r.text
+            assert c.get(r.json()["candidates"][0]["video_url"]).status_code == 200
     finally:
         srv.stop()

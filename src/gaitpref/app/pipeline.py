@@ -4,7 +4,9 @@ packages, so an API change there is fixed here.
 
 Rollouts are stored as files named by content hash under `<data_dir>/rollouts/<hash>/`:
 trajectory.npz (the full record), poses.json (browser playback), summary.json and, once
-rendered, video.mp4."""
+rendered, video.mp4. A rollout is written whole into `.tmp-<hash>-<pid>-<random>/` and renamed
+into place, so `<hash>/` either holds all three files or does not exist; a start sweeps the
+temp directories of dead processes (a SIGKILL mid-write) and stale render temps."""
 
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ import logging
 import math
 import os
 import queue
+import secrets
+import shutil
 import threading
 import time
 from dataclasses import dataclass
@@ -48,10 +52,44 @@ class Learned:
     seconds: float
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+TMP_PREFIX = ".tmp-"
+STALE_RENDER_S = 600  # a render temp this old belongs to no live render (one takes seconds)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def sweep_rollouts(rollout_dir: Path) -> int:
+    """Remove what interrupted writes left: temp directories whose writer is dead, rollout
+    directories without their summary (written last by servers before the temp-and-rename
+    scheme), and old render temps. The number of entries removed."""
+    removed = 0
+    now_s = time.time()
+    for entry in os.scandir(rollout_dir):
+        path = Path(entry.path)
+        if entry.name.startswith(TMP_PREFIX):
+            parts = entry.name.split("-")
+            pid = int(parts[2]) if len(parts) > 3 and parts[2].isdigit() else None
+            if pid is None or pid == os.getpid() or not _pid_alive(pid):
+                shutil.rmtree(path, ignore_errors=True)
+                removed += 1
+        elif entry.is_dir() and _valid_hash(entry.name):
+            if not (path / "summary.json").exists():
+                shutil.rmtree(path, ignore_errors=True)
+                removed += 1
+                continue
+            for f in path.iterdir():
+                if "tmp" in f.name and now_s - f.stat().st_mtime > STALE_RENDER_S:
+                    f.unlink(missing_ok=True)
+                    removed += 1
+    return removed
 
 
 def content_hash(record: dict[str, np.ndarray]) -> str:
@@ -72,6 +110,9 @@ class Pipeline:
         self.data_dir = Path(data_dir)
         self.rollout_dir = self.data_dir / "rollouts"
         self.rollout_dir.mkdir(parents=True, exist_ok=True)
+        swept = sweep_rollouts(self.rollout_dir)
+        if swept:
+            log.warning("removed %d unfinished rollout write(s) left by a stop", swept)
         self.default_backend = backend
         self.policy_name = policy
         self.seconds = float(seconds)
@@ -191,18 +232,32 @@ class Pipeline:
                 if summary_path.exists():
                     summary = json.loads(summary_path.read_text())
                 else:
-                    directory.mkdir(parents=True, exist_ok=True)
-                    save_record(record, directory / "trajectory.npz")
-                    poses = poses_from_qpos(record["qpos"], float(record["dt"]),
-                                            contacts=record["contacts"])
-                    _atomic_write(directory / "poses.json", json.dumps(poses, separators=(",", ":")))
                     summary = summarize(record, omega)
-                    _atomic_write(summary_path, json.dumps(summary, indent=1))  # written last
+                    self._write_rollout(directory, record, summary, save_record)
                 stored.append(StoredRollout(digest, omega, summary, directory))
         if self.videos:
             for s in stored:
                 self.videos.enqueue(s.hash)
         return stored
+
+    def _write_rollout(self, directory: Path, record: dict, summary: dict, save_record) -> None:
+        """All of a rollout's files, written in a private temp directory renamed into place."""
+        tmp = self.rollout_dir / f"{TMP_PREFIX}{directory.name}-{os.getpid()}-{secrets.token_hex(4)}"
+        tmp.mkdir()
+        try:
+            save_record(record, tmp / "trajectory.npz")
+            poses = poses_from_qpos(record["qpos"], float(record["dt"]), contacts=record["contacts"])
+            (tmp / "poses.json").write_text(json.dumps(poses, separators=(",", ":")))
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=1))
+            try:
+                os.rename(tmp, directory)
+            except OSError:  # there already: the same content (a race) or an old half directory
+                if not (directory / "summary.json").exists():
+                    shutil.rmtree(directory)
+                    os.rename(tmp, directory)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
 
     def rollout_exists(self, digest: str) -> bool:
         return _valid_hash(digest) and (self.rollout_dir / digest / "summary.json").exists()
