@@ -24,8 +24,9 @@ def free_port() -> int:
 
 class Server:
     def __init__(self, data_dir: Path, port: int | None = None, extra: list[str] | None = None,
-                 env: dict[str, str] | None = None):
+                 env: dict[str, str] | None = None, videos: bool = False):
         self.data_dir = Path(data_dir)
+        self.videos = videos
         self.env = env or {}
         self.port = port or free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -42,7 +43,7 @@ class Server:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "gaitpref.cli.main", "serve", "--host", "127.0.0.1",
              "--port", str(self.port), "--data-dir", str(self.data_dir), "--seconds", SECONDS,
-             "--no-videos", *self.extra],
+             *([] if self.videos else ["--no-videos"]), *self.extra],
             stdout=self._log, stderr=subprocess.STDOUT, env=env)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

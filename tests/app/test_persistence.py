@@ -155,3 +155,41 @@ def test_kill_mid_write_leaves_no_half_rollout(tmp_path):
             assert c.get(r.json()["candidates"][0]["video_url"]).status_code == 200
     finally:
         srv.stop()
+
+
+def _pending_renders(db_path) -> list[str]:
+    conn = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=5)
+    try:
+        return [r[0] for r in conn.execute("SELECT rollout FROM renders")]
+    finally:
+        conn.close()
+
+
+def test_video_queue_survives_a_restart(tmp_path):
+    """Background MP4s are queued in SQLite: a stop with renders pending loses none of them,
+    the next start renders the rest."""
+    data = tmp_path / "data"
+    db = data / "gaitpref.sqlite3"
+    srv = Server(data, videos=True).start()
+    try:
+        with srv.client() as c:
+            r = c.post("/api/sessions", json={"description": "a dog showing off", "n": 4})
+            assert r.status_code == 201, r.text
+        srv.kill()
+    finally:
+        srv.stop()
+    digests = [cand["rollout"] for cand in r.json()["candidates"]]
+    videos = [data / "rollouts" / d / "video.mp4" for d in digests]
+    pending = _pending_renders(db)
+    assert pending and set(pending) <= set(digests), pending
+    assert not all(v.exists() for v in videos)
+    srv = Server(data, port=srv.port, videos=True).start()
+    try:
+        deadline = time.monotonic() + 180
+        while (_pending_renders(db) or not all(v.exists() for v in videos)) \
+                and time.monotonic() < deadline:
+            time.sleep(0.5)
+        assert all(v.exists() and v.stat().st_size > 1000 for v in videos), _pending_renders(db)
+        assert _pending_renders(db) == []
+    finally:
+        srv.stop()

@@ -15,7 +15,6 @@ import json
 import logging
 import math
 import os
-import queue
 import secrets
 import shutil
 import threading
@@ -106,7 +105,9 @@ class Pipeline:
     """Holds what must stay loaded (the embedder, the generators, the policy) for a server."""
 
     def __init__(self, data_dir: Path, backend: str = "offline", policy: str = "controller",
-                 seconds: float = ROLLOUT_SECONDS, videos: bool = True) -> None:
+                 seconds: float = ROLLOUT_SECONDS, render_queue=None) -> None:
+        """render_queue: where background MP4 renders are queued (the app's Store); None
+        renders none in the background (they are still made on request)."""
         self.data_dir = Path(data_dir)
         self.rollout_dir = self.data_dir / "rollouts"
         self.rollout_dir.mkdir(parents=True, exist_ok=True)
@@ -121,7 +122,7 @@ class Pipeline:
         self._compute = threading.Lock()  # one simulation / fit at a time: 2 cores, no thrash
         self._embedder = None
         self._policy = None
-        self.videos = VideoRenderer(self.rollout_dir) if videos else None
+        self.videos = VideoRenderer(self.rollout_dir, render_queue) if render_queue is not None else None
 
     # set-up -------------------------------------------------------------------------------
     def warm_up(self) -> None:
@@ -236,8 +237,7 @@ class Pipeline:
                     self._write_rollout(directory, record, summary, save_record)
                 stored.append(StoredRollout(digest, omega, summary, directory))
         if self.videos:
-            for s in stored:
-                self.videos.enqueue(s.hash)
+            self.videos.enqueue([s.hash for s in stored])
         return stored
 
     def _write_rollout(self, directory: Path, record: dict, summary: dict, save_record) -> None:
@@ -321,11 +321,14 @@ def render_video_file(directory: Path) -> Path:
 
 class VideoRenderer:
     """Renders MP4s for export and the user study in a background thread at the lowest CPU
-    priority, so playback latency is unaffected."""
+    priority, so playback latency is unaffected. The queue is a table of the app's database
+    (Store.queue_renders), so a stop loses no pending render: the next start resumes them."""
 
-    def __init__(self, rollout_dir: Path) -> None:
+    def __init__(self, rollout_dir: Path, store) -> None:
         self.rollout_dir = rollout_dir
-        self._queue: queue.Queue[str | None] = queue.Queue()
+        self.store = store
+        self._wake = threading.Event()
+        self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
@@ -333,24 +336,30 @@ class VideoRenderer:
             self._thread = threading.Thread(target=self._run, name="gaitpref-video", daemon=True)
             self._thread.start()
 
-    def enqueue(self, digest: str) -> None:
-        self._queue.put(digest)
+    def enqueue(self, digests: Sequence[str]) -> None:
+        todo = [d for d in digests if not (self.rollout_dir / d / "video.mp4").exists()]
+        if todo:
+            self.store.queue_renders(todo)
+            self._wake.set()
 
     def stop(self) -> None:
-        if self._thread is not None:
-            self._queue.put(None)
+        self._stop.set()
+        self._wake.set()
 
     def _run(self) -> None:
         try:
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
         except (AttributeError, OSError):
             pass
-        while True:
-            digest = self._queue.get()
+        while not self._stop.is_set():
+            digest = self.store.next_render()
             if digest is None:
-                return
+                self._wake.wait(timeout=30)
+                self._wake.clear()
+                continue
             time.sleep(0.5)  # let the request that queued it finish first
             try:
                 render_video_file(self.rollout_dir / digest)
             except Exception as exc:  # video is optional; playback never depends on it
                 log.warning("video for %s not rendered: %s", digest, exc)
+            self.store.render_done(digest)

@@ -139,7 +139,7 @@ class App:
         self.settings = settings
         self.store = Store(settings.db)
         self.pipeline = Pipeline(settings.data_dir, settings.backend, settings.policy,
-                                 settings.seconds, settings.videos)
+                                 settings.seconds, self.store if settings.videos else None)
         self._model_json: bytes | None = None
 
     def model_json(self) -> bytes:

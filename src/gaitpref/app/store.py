@@ -90,6 +90,10 @@ CREATE TABLE IF NOT EXISTS study_trials (
     created REAL NOT NULL,
     completed REAL
 );
+CREATE TABLE IF NOT EXISTS renders (  -- background MP4s still to make; survives a stop
+    rollout TEXT PRIMARY KEY,
+    queued REAL NOT NULL
+);
 CREATE INDEX IF NOT EXISTS candidates_round ON candidates(session_id, round);
 CREATE INDEX IF NOT EXISTS rankings_round ON rankings(session_id, round);
 """
@@ -287,6 +291,21 @@ class Store:
                              "WHERE id = ? AND completed IS NULL",
                              (dumps(ratings), best, now(), trial_id))
             return cur.rowcount == 1
+
+
+    # the background video queue ---------------------------------------------------------------
+    def queue_renders(self, digests: Sequence[str]) -> None:
+        with self._tx() as db:
+            db.executemany("INSERT OR IGNORE INTO renders (rollout, queued) VALUES (?, ?)",
+                           [(d, now()) for d in digests])
+
+    def next_render(self) -> str | None:
+        row = self._one("SELECT rollout FROM renders ORDER BY queued, rowid LIMIT 1")
+        return None if row is None else row[0]
+
+    def render_done(self, digest: str) -> None:
+        with self._tx() as db:
+            db.execute("DELETE FROM renders WHERE rollout = ?", (digest,))
 
 
 def _insert_round(db: sqlite3.Connection, session_id: str, round_: int, source: str,
