@@ -297,3 +297,27 @@ def test_an_llm_error_never_puts_credentials_in_the_502(tmp_path, echoing_llm):
                     assert secret not in r.text, (secret, r.text)
     finally:
         srv.stop()
+
+
+def test_sessions_and_disk_are_capped(tmp_path):
+    srv = Server(tmp_path / "a", extra=["--max-sessions", "2"]).start()
+    try:
+        with srv.client() as c:
+            for i in range(2):
+                r = c.post("/api/sessions", json={"description": f"dog number {i}", "n": 2})
+                assert r.status_code == 201, r.text
+            made = len(list((srv.data_dir / "rollouts").iterdir()))
+            r = c.post("/api/sessions", json={"description": "one dog too many", "n": 2})
+            assert r.status_code == 507, r.text
+            assert "2 sessions" in r.json()["error"] and "--max-sessions" in r.json()["error"]
+            assert len(list((srv.data_dir / "rollouts").iterdir())) == made  # refused first
+    finally:
+        srv.stop()
+    srv = Server(tmp_path / "b", extra=["--min-free-mb", "100000000"]).start()
+    try:
+        with srv.client() as c:
+            r = c.post("/api/sessions", json={"description": "a dog", "n": 2})
+            assert r.status_code == 507, r.text
+            assert "free" in r.json()["error"] and "--min-free-mb" in r.json()["error"]
+    finally:
+        srv.stop()

@@ -11,6 +11,7 @@ import json
 import logging
 import math
 import secrets
+import shutil
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 from importlib import resources
@@ -53,6 +54,8 @@ class Settings:
     policy: str = "learned"  # the shipped PPO policy (`serve --policy controller` for the gait controller)
     seconds: float = 10.0
     videos: bool = True
+    max_sessions: int = 1000  # a session's rollouts take ~2.5 MB without video
+    min_free_mb: int = 500  # work that writes rollouts stops below this much free disk
 
     @property
     def db(self) -> Path:
@@ -147,8 +150,26 @@ class App:
             self._model_json = json.dumps(model_geoms(), separators=(",", ":")).encode()
         return self._model_json
 
+    # limits -----------------------------------------------------------------------------------
+    def check_room(self, new_sessions: int = 0) -> None:
+        """507 before any work when the sessions cap or the disk would be passed."""
+        if new_sessions:
+            held, cap = self.store.count_sessions(), self.settings.max_sessions
+            if held + new_sessions > cap:
+                raise ApiError(507, f"this server holds {held} sessions and takes at most {cap} "
+                                    "(serve --max-sessions); no new session can be started")
+        free_mb = shutil.disk_usage(self.settings.data_dir).free // (1 << 20)
+        if free_mb < self.settings.min_free_mb:
+            raise ApiError(507, f"the server's data disk has {free_mb} MB free and keeps at least "
+                                f"{self.settings.min_free_mb} MB (serve --min-free-mb); nothing "
+                                "new can be simulated")
+
     # sessions ---------------------------------------------------------------------------------
-    def create_session(self, description: str, n: int, backend: str, kind: str = "interactive") -> dict:
+    def create_session(self, description: str, n: int, backend: str, kind: str = "interactive",
+                       checked: bool = False) -> dict:
+        """checked: the caller made room already (a study trial starts two sessions)."""
+        if not checked:
+            self.check_room(new_sessions=1)
         proposals = self.pipeline.propose(description, n, seed=0, backend=backend)
         candidates = self._simulate_candidates(proposals)
         # The id is the session's only key (whoever has it may rank, refine and save): 128
@@ -213,6 +234,7 @@ class App:
         round_ = self.store.latest_round(session_id)
         cands = self.store.candidates(session_id, round_)
         groups = check_order(order, [c["id"] for c in cands])
+        self.check_room()
         ranking = [[cands[i]["id"] for i in g] for g in groups]
         # The ranking is committed before the fit starts: a server killed while fitting keeps
         # it and fits it on its next start (recover).
@@ -267,6 +289,7 @@ class App:
                           Omega.from_sequence(json.loads(result["omega_deployed"])),
                           json.loads(result["uncertainty"]), result["loss"], result["accuracy"], 0.0)
         seed = int(session_id[:8], 16) + round_ if _is_hex(session_id[:8]) else round_
+        self.check_room()
         candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed))
         try:
             self.store.add_round(session_id, round_ + 1, "refine", candidates)

@@ -184,6 +184,9 @@ class Store:
                 raise StoreConflict(f"round {round_} of session {session_id} exists already")
             _insert_round(db, session_id, round_, source, candidates)
 
+    def count_sessions(self) -> int:
+        return int(self._one("SELECT COUNT(*) FROM sessions")[0])
+
     def session(self, session_id: str) -> sqlite3.Row | None:
         return self._one("SELECT * FROM sessions WHERE id = ?", (session_id,))
 

@@ -95,8 +95,10 @@ class Study:
 
     def start(self, participant: str, description: str) -> dict:
         n = self.config.n
-        lgpl = self.app.create_session(description, n, self.app.settings.backend, kind="study-lgpl")
-        pl = self.app.create_session(description, n, "random", kind="study-pl")
+        self.app.check_room(new_sessions=2)
+        lgpl = self.app.create_session(description, n, self.app.settings.backend, kind="study-lgpl",
+                                       checked=True)
+        pl = self.app.create_session(description, n, "random", kind="study-pl", checked=True)
         l2r = self.app.pipeline.generator().best_guess(description)
         stored = self.app.pipeline.simulate([l2r])[0]
         trial_id = "t" + secrets.token_hex(8)
@@ -124,6 +126,7 @@ class Study:
 
     def feedback(self, trial_id: str, text: str) -> dict:
         trial = self._open(trial_id, "feedback")
+        self.app.check_room()
         current = Omega.from_sequence(json.loads(trial["l2r_omega"]))
         revised = self.app.pipeline.generator().revise(trial["description"], current, text)
         stored = self.app.pipeline.simulate([revised.deployed()])[0]

@@ -43,6 +43,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "request for export)")
     parser.add_argument("--study", type=Path, default=None,
                         help="run the user study described by this TOML file")
+    parser.add_argument("--max-sessions", type=int, default=1000,
+                        help="refuse new sessions once the database holds this many (default "
+                             "1000; a session's rollouts take about 2.5 MB)")
+    parser.add_argument("--min-free-mb", type=int, default=500,
+                        help="refuse work that writes rollouts when the data directory's disk "
+                             "has less free space than this (default 500 MB)")
     parser.add_argument("--log-level", default="warning")
 
 
@@ -53,6 +59,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--port must be in [0, 65535], got {args.port}")
     if not 0.5 <= args.seconds <= 60:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
+    if args.max_sessions < 1:
+        raise ConfigError(f"--max-sessions must be at least 1, got {args.max_sessions}")
+    if args.min_free_mb < 0:
+        raise ConfigError(f"--min-free-mb must be at least 0, got {args.min_free_mb}")
     if args.study is not None:
         if not args.study.is_file():
             raise ConfigError(f"no study file {args.study}")
@@ -89,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     from gaitpref.app.server import MAX_BODY, Settings, create_app
 
     settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
-                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos)
+                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
+                        max_sessions=args.max_sessions, min_free_mb=args.min_free_mb)
     app = create_app(settings)
     if args.study is not None:
         from gaitpref.app.study import attach_study
