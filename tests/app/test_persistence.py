@@ -193,3 +193,31 @@ def test_video_queue_survives_a_restart(tmp_path):
         assert _pending_renders(db) == []
     finally:
         srv.stop()
+
+
+def _mode(path) -> int:
+    return os.stat(path).st_mode & 0o777
+
+
+def test_database_files_are_private(server, client, tmp_path):
+    """Participant names and descriptions: the database and its -wal and -shm are 0600, for a
+    new database and for one an older version left 0644."""
+    client.post("/api/sessions", json={"description": "a private dog", "n": 2})
+    db = server.data_dir / "gaitpref.sqlite3"
+    for path in (db, f"{db}-wal", f"{db}-shm"):
+        assert _mode(path) == 0o600, (path, oct(_mode(path)))
+    old = tmp_path / "old.sqlite3"
+    conn = sqlite3.connect(old)
+    conn.execute("PRAGMA journal_mode=WAL")
+    conn.execute("CREATE TABLE t (x)")
+    conn.commit()
+    conn.close()
+    os.chmod(old, 0o644)
+    srv = Server(tmp_path / "data", extra=["--db", str(old)]).start()
+    try:
+        with srv.client() as c:
+            assert c.post("/api/sessions", json={"description": "a dog", "n": 2}).status_code == 201
+        for path in (old, f"{old}-wal", f"{old}-shm"):
+            assert _mode(path) == 0o600, (path, oct(_mode(path)))
+    finally:
+        srv.stop()

@@ -9,6 +9,7 @@ fits it again on the next start (`pending_rankings`)."""
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
 import time
@@ -16,6 +17,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
+
+from gaitpref.errors import ConfigError
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS sessions (
@@ -127,12 +130,38 @@ class NewResult:
     summary: dict
 
 
+SQLITE_HEADER = b"SQLite format 3\x00"  # the first 16 bytes of every database file
+
+
+def prepare_database(path: Path) -> None:
+    """Check that `path` is an SQLite database or can become one, and make it private (0600,
+    its -wal and -shm too: participant names and descriptions live in it). A new file is
+    created 0600; SQLite then creates -wal and -shm with the database file's permissions,
+    whatever the umask (os_unix.c robust_open/findCreateFileMode; its test journal3.test).
+    ConfigError, with one line to print, for anything else."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"the database {path} is a directory; give --db a file")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not path.exists():
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        for file in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
+            if file.exists() and file.stat().st_mode & 0o077:
+                os.chmod(file, 0o600)  # left readable by an older version
+    except OSError as exc:
+        raise ConfigError(f"cannot use the database {path}: {exc.strerror or exc}") from None
+
+
 class Store:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        prepare_database(self.path)
         self._local = threading.local()
-        self._conn().executescript(SCHEMA)  # idempotent; executescript commits by itself
+        try:
+            self._conn().executescript(SCHEMA)  # idempotent; executescript commits by itself
+        except sqlite3.DatabaseError as exc:  # e.g. a damaged file with a good header
+            raise ConfigError(f"cannot use the database {self.path}: {exc}") from None
 
     def _conn(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
