@@ -4,8 +4,11 @@ client, can send it; each against the real server on loopback."""
 from __future__ import annotations
 
 import json
+import os
 import select
 import socket
+import subprocess
+import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -321,3 +324,25 @@ def test_sessions_and_disk_are_capped(tmp_path):
             assert "free" in r.json()["error"] and "--min-free-mb" in r.json()["error"]
     finally:
         srv.stop()
+
+
+@pytest.mark.parametrize("kind", ["text", "binary", "directory"])
+def test_serve_refuses_a_db_that_is_not_a_database(tmp_path, kind):
+    bad = tmp_path / "notes.sqlite3"
+    if kind == "directory":
+        bad.mkdir()
+    else:
+        bad.write_bytes(b"# my notes\n" * 50 if kind == "text" else bytes(range(256)) * 8)
+        os.chmod(bad, 0o644)
+        before = bad.read_bytes()
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "gaitpref.cli.main", "serve", "--port", "0",
+                           "--db", str(bad), "--data-dir", str(tmp_path / "data")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert str(bad) in lines[0] and ("not an SQLite database" in lines[0] or "directory" in lines[0])
+    assert time.monotonic() - t0 < 30  # before the models load
+    if kind != "directory":  # left as it was
+        assert bad.read_bytes() == before and os.stat(bad).st_mode & 0o777 == 0o644

@@ -144,7 +144,13 @@ def prepare_database(path: Path) -> None:
         raise ConfigError(f"the database {path} is a directory; give --db a file")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        if not path.exists():
+        if path.exists():
+            with open(path, "rb") as f:
+                header = f.read(len(SQLITE_HEADER))
+            if header and header != SQLITE_HEADER:
+                raise ConfigError(f"{path} is not an SQLite database (it does not start with "
+                                  f"SQLite's header); give --db a new path or a gaitpref database")
+        else:
             os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
         for file in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
             if file.exists() and file.stat().st_mode & 0o077:

@@ -83,6 +83,13 @@ def run(args: argparse.Namespace) -> int:
         data_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create the data directory {data_dir}: {exc}") from None
+    from gaitpref.app.server import MAX_BODY, Settings, create_app
+    from gaitpref.app.store import prepare_database
+
+    settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
+                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
+                        max_sessions=args.max_sessions, min_free_mb=args.min_free_mb)
+    prepare_database(settings.db)  # a wrong --db fails now, before the models load
 
     try:  # fail here with one line rather than inside the server's start-up
         from gaitpref.policies.base import make_policy
@@ -96,11 +103,7 @@ def run(args: argparse.Namespace) -> int:
     import uvicorn
 
     from gaitpref.app.guard import KEEP_ALIVE, RequestGuard, deadline_protocol
-    from gaitpref.app.server import MAX_BODY, Settings, create_app
 
-    settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
-                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
-                        max_sessions=args.max_sessions, min_free_mb=args.min_free_mb)
     app = create_app(settings)
     if args.study is not None:
         from gaitpref.app.study import attach_study
