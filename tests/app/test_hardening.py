@@ -346,3 +346,54 @@ def test_serve_refuses_a_db_that_is_not_a_database(tmp_path, kind):
     assert time.monotonic() - t0 < 30  # before the models load
     if kind != "directory":  # left as it was
         assert bad.read_bytes() == before and os.stat(bad).st_mode & 0o777 == 0o644
+
+
+def test_compute_queue_is_bounded_and_reads_stay_quick(tmp_path):
+    """Simulations run one at a time; at most --max-queue requests wait for them and the next
+    is told 503 with Retry-After, while health and reads, which never wait on the compute,
+    stay quick."""
+    srv = Server(tmp_path / "data", extra=["--max-queue", "2"]).start()
+    try:
+        with srv.client() as c:
+            first = c.post("/api/sessions", json={"description": "a calm dog", "n": 2}).json()
+        sid = first["session_id"]
+        stop = threading.Event()
+        latencies: dict[str, list[float]] = {"health": [], "session": [], "behaviours": []}
+
+        def read_loop():
+            with httpx.Client(base_url=srv.url, timeout=60) as c:
+                while not stop.is_set():
+                    for name, path in (("health", "/api/health"), ("session", f"/api/sessions/{sid}"),
+                                       ("behaviours", "/api/behaviours")):
+                        t0 = time.monotonic()
+                        assert c.get(path).status_code == 200
+                        latencies[name].append(time.monotonic() - t0)
+                    time.sleep(0.05)
+
+        def create(i):
+            with httpx.Client(base_url=srv.url, timeout=300) as c:
+                return c.post("/api/sessions", json={"description": f"a busy dog {i}", "n": 4})
+
+        reader = threading.Thread(target=read_loop)
+        reader.start()
+        try:
+            with ThreadPoolExecutor(6) as pool:
+                responses = list(pool.map(create, range(6)))
+        finally:
+            stop.set()
+            reader.join(timeout=60)
+        codes = sorted(r.status_code for r in responses)
+        assert set(codes) <= {201, 503} and codes.count(201) >= 2 and 503 in codes, codes
+        for r in responses:
+            if r.status_code == 503:
+                assert int(r.headers["retry-after"]) >= 1
+                assert "busy" in r.json()["error"]
+        for name, values in latencies.items():
+            values.sort()
+            p95 = values[int(0.95 * (len(values) - 1))]
+            print(f"{name}: {len(values)} reads, p95 {p95:.3f} s, max {values[-1]:.3f} s; {codes}")
+            assert len(values) >= 5 and p95 < 1.0 and values[-1] < 3.0, (name, p95, values[-5:])
+        with srv.client() as c:  # the queue drained: room again
+            assert c.post("/api/sessions", json={"description": "a patient dog", "n": 2}).status_code == 201
+    finally:
+        srv.stop()

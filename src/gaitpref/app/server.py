@@ -12,10 +12,13 @@ import logging
 import math
 import secrets
 import shutil
-from contextlib import asynccontextmanager
+import threading
+import time
+from contextlib import asynccontextmanager, contextmanager
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Callable, Iterator, TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
@@ -34,16 +37,59 @@ from gaitpref.task.omega import COMPONENTS, Omega, describe
 
 log = logging.getLogger("gaitpref.app")
 
+T = TypeVar("T")
+
 DEFAULT_N = 4
 MAX_BODY = 64 * 1024  # bytes: the largest body any route needs is a ranking of 9 ids
 LABELS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
 
 
 class ApiError(Exception):
-    def __init__(self, status: int, message: str) -> None:
+    def __init__(self, status: int, message: str, headers: dict[str, str] | None = None) -> None:
         super().__init__(message)
         self.status = status
         self.message = message
+        self.headers = headers
+
+
+class ComputeQueue:
+    """Admission to the compute path: requests that simulate or fit, which the pipeline's
+    compute lock runs one at a time. At most `limit` are admitted at once, so waiting compute
+    holds at most `limit` of the thread pool's threads (anyio's default is 40) and reads, which
+    never take the lock, always find one; health runs on the event loop itself. One more is
+    refused at once with 503 and a Retry-After of about one request's compute time."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.admitted = 0
+        self.mean_s = 5.0  # a first guess at one request's compute, replaced as they finish
+        self._lock = threading.Lock()
+
+    def retry_after(self) -> int:
+        return max(1, min(120, math.ceil(self.mean_s)))
+
+    @contextmanager
+    def admit(self) -> Iterator[None]:
+        with self._lock:
+            if self.admitted >= self.limit:
+                raise ApiError(503, f"the server is busy: {self.admitted} requests are waiting "
+                                    "for the simulator; try again shortly",
+                               {"Retry-After": str(self.retry_after())})
+            self.admitted += 1
+            ahead = self.admitted
+        t0 = time.monotonic()
+        try:
+            yield
+        finally:
+            each = (time.monotonic() - t0) / ahead  # it waited for those ahead of it, then ran
+            with self._lock:
+                self.admitted -= 1
+                self.mean_s = 0.7 * self.mean_s + 0.3 * each
+
+    async def run(self, fn: Callable[..., T], *args) -> T:
+        """fn(*args) in the thread pool, admitted to the compute path."""
+        with self.admit():
+            return await run_in_threadpool(fn, *args)
 
 
 @dataclass(frozen=True)
@@ -54,6 +100,7 @@ class Settings:
     policy: str = "learned"  # the shipped PPO policy (`serve --policy controller` for the gait controller)
     seconds: float = 10.0
     videos: bool = True
+    max_queue: int = 8  # requests admitted to the compute path at once (one computes)
     max_sessions: int = 1000  # a session's rollouts take ~2.5 MB without video
     min_free_mb: int = 500  # work that writes rollouts stops below this much free disk
 
@@ -141,6 +188,7 @@ class App:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.store = Store(settings.db)
+        self.queue = ComputeQueue(settings.max_queue)
         self.pipeline = Pipeline(settings.data_dir, settings.backend, settings.policy,
                                  settings.seconds, self.store if settings.videos else None)
         self._model_json: bytes | None = None
@@ -364,6 +412,7 @@ def create_app(settings: Settings) -> FastAPI:
         # Load the embedder, policy and MuJoCo before the first request, then finish the fits
         # a stop cut off, so a restarted server shows every submitted ranking's result.
         await run_in_threadpool(state.pipeline.warm_up)
+        await run_in_threadpool(state.model_json)
         recovered = await run_in_threadpool(state.recover)
         if recovered:
             log.warning("fitted %d ranking(s) that the last stop cut off", recovered)
@@ -376,7 +425,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError):
-        return error_response(exc.status, exc.message)
+        return error_response(exc.status, exc.message, exc.headers)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
@@ -429,14 +478,14 @@ def create_app(settings: Settings) -> FastAPI:
                 "max_description": MAX_DESCRIPTION}
 
     @app.get("/api/model")
-    def model():
+    async def model():  # made at warm-up
         return Response(state.model_json(), media_type="application/json",
                         headers={"Cache-Control": "public, max-age=3600"})
 
     @app.post("/api/sessions", status_code=201)
     async def create_session(body: SessionRequest):
-        out = await run_in_threadpool(state.create_session, body.description,
-                                      body.n or DEFAULT_N, body.backend or settings.backend)
+        out = await state.queue.run(state.create_session, body.description, body.n or DEFAULT_N,
+                                    body.backend or settings.backend)
         return JSONResponse(out, status_code=201)
 
     @app.get("/api/sessions/{session_id}")
@@ -445,11 +494,11 @@ def create_app(settings: Settings) -> FastAPI:
 
     @app.post("/api/sessions/{session_id}/ranking")
     async def ranking(session_id: str, body: RankingRequest):
-        return await run_in_threadpool(state.submit_ranking, session_id, body.order)
+        return await state.queue.run(state.submit_ranking, session_id, body.order)
 
     @app.post("/api/sessions/{session_id}/refine")
     async def refine(session_id: str, body: EmptyRequest):
-        return await run_in_threadpool(state.refine, session_id)
+        return await state.queue.run(state.refine, session_id)
 
     @app.get("/api/behaviours")
     async def behaviours():

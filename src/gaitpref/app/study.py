@@ -206,16 +206,16 @@ def attach_study(app: FastAPI, path: Path) -> Study:
 
     @app.post("/api/study/trials", status_code=201)
     async def start(body: TrialRequest):
-        out = await run_in_threadpool(study.start, body.participant, body.description)
+        out = await state.queue.run(study.start, body.participant, body.description)
         return JSONResponse(out, status_code=201)
 
     @app.post("/api/study/trials/{trial_id}/sets/{set_number}/ranking")
     async def rank_set(trial_id: str, set_number: int, body: RankingRequest):
-        return await run_in_threadpool(study.rank_set, trial_id, set_number, body.order)
+        return await state.queue.run(study.rank_set, trial_id, set_number, body.order)
 
     @app.post("/api/study/trials/{trial_id}/feedback")
     async def feedback(trial_id: str, body: FeedbackRequest):
-        return await run_in_threadpool(study.feedback, trial_id, body.text)
+        return await state.queue.run(study.feedback, trial_id, body.text)
 
     @app.get("/api/study/trials/{trial_id}/finals")
     async def finals(trial_id: str):

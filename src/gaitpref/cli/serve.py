@@ -43,6 +43,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "request for export)")
     parser.add_argument("--study", type=Path, default=None,
                         help="run the user study described by this TOML file")
+    parser.add_argument("--max-queue", type=int, default=8,
+                        help="requests that may wait for the simulator at once; one more is told "
+                             "503 with Retry-After (default 8)")
     parser.add_argument("--max-sessions", type=int, default=1000,
                         help="refuse new sessions once the database holds this many (default "
                              "1000; a session's rollouts take about 2.5 MB)")
@@ -59,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--port must be in [0, 65535], got {args.port}")
     if not 0.5 <= args.seconds <= 60:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
+    if not 1 <= args.max_queue <= 32:
+        raise ConfigError(f"--max-queue must be in [1, 32], got {args.max_queue}")
     if args.max_sessions < 1:
         raise ConfigError(f"--max-sessions must be at least 1, got {args.max_sessions}")
     if args.min_free_mb < 0:
@@ -88,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
 
     settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
                         policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
-                        max_sessions=args.max_sessions, min_free_mb=args.min_free_mb)
+                        max_queue=args.max_queue, max_sessions=args.max_sessions,
+                        min_free_mb=args.min_free_mb)
     prepare_database(settings.db)  # a wrong --db fails now, before the models load
 
     try:  # fail here with one line rather than inside the server's start-up
