@@ -4,6 +4,7 @@ checks the learned behaviour plays, saves it, and reloads the session."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -117,3 +118,36 @@ def test_describe_rank_learn_save_reload(page, server, client, tmp_path):
     assert card_labels(page) == ["C", "B", "A", "D"]
     page.wait_for_selector("#learned-status[data-state='playing']", timeout=30_000)
     assert not page.errors, page.errors
+
+
+def test_study_page_runs_a_trial(page, server):
+    """The study page end to end: both blinded sets ranked, feedback given, finals rated."""
+    import sqlite3
+
+    page.goto(server.url + "/study")
+    page.wait_for_function("document.querySelector('#title').textContent === 'Test study'")
+    page.fill("#participant", "browser-participant")
+    assert page.input_value("#description") in ("a fearful dog", "a playful dog")
+    page.click("#begin")
+    page.wait_for_selector("#rank:not([hidden])", timeout=90_000)
+    page.wait_for_selector("#progress[hidden]", state="attached", timeout=90_000)
+    assert page.locator("#sets ol.cards").count() == 2
+    page.click("#submit-rankings")
+    page.wait_for_selector("#feedback:not([hidden])", timeout=60_000)
+    page.fill("#feedback-text", "a bit faster and head up")
+    page.click("#feedback-form button[type=submit]")
+    page.wait_for_selector("#rate:not([hidden])", timeout=60_000)
+    for label, value in zip("1234", "7531"):
+        page.check(f"input[name='rate-{label}'][value='{value}']")
+    page.check("input[name='best'][value='1']")
+    page.click("#rate-form button[type=submit]")
+    page.wait_for_selector("#done:not([hidden])", timeout=30_000)
+    assert page.locator("#error").is_hidden(), page.inner_text("#error")
+    assert not page.errors, page.errors
+    conn = sqlite3.connect(f"file:{server.data_dir / 'gaitpref.sqlite3'}?mode=ro", uri=True)
+    try:
+        row = conn.execute("SELECT ratings, best FROM study_trials WHERE participant = ? AND "
+                           "completed IS NOT NULL", ("browser-participant",)).fetchone()
+    finally:
+        conn.close()
+    assert row is not None and sorted(json.loads(row[0]).values()) == [1, 3, 5, 7]
