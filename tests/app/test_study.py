@@ -56,7 +56,15 @@ def test_study_trial_and_report(server, client, tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
-    assert "2 trials, 2 participants" in out
+    # every completed trial of the shared server's database (other tests complete some too)
+    conn = sqlite3.connect(f"file:{server.data_dir / 'gaitpref.sqlite3'}?mode=ro", uri=True)
+    try:
+        trials, participants = conn.execute(
+            "SELECT COUNT(*), COUNT(DISTINCT participant) FROM study_trials "
+            "WHERE completed IS NOT NULL").fetchone()
+    finally:
+        conn.close()
+    assert trials >= 2 and f"{trials} trials, {participants} participants" in out
     for column in ("PL", "LGPL", "LPL", "L2R", "L2RF", "Active Study", "S.E.", "Win rate"):
         assert column in out
     assert plot.stat().st_size > 5000

@@ -150,7 +150,8 @@ def deadline_protocol(request_timeout: float = REQUEST_TIMEOUT):
         def _timed_out(self) -> None:
             # IDLE: no request yet (or a partial head); SEND_BODY: the body is still coming.
             # DONE: the request is in and the app is working on it, which takes its own time.
-            if self.conn.their_state in (h11.IDLE, h11.SEND_BODY) and not self.transport.is_closing():
+            waiting = self.conn.their_state in (h11.IDLE, h11.SEND_BODY)
+            if waiting and not self.transport.is_closing():
                 self.transport.close()
 
     return DeadlineH11Protocol

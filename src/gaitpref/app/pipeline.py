@@ -122,7 +122,7 @@ class Pipeline:
         self._compute = threading.Lock()  # one simulation / fit at a time: 2 cores, no thrash
         self._embedder = None
         self._policy = None
-        self.videos = VideoRenderer(self.rollout_dir, render_queue) if render_queue is not None else None
+        self.videos = None if render_queue is None else VideoRenderer(self.rollout_dir, render_queue)
 
     # set-up -------------------------------------------------------------------------------
     def warm_up(self) -> None:
@@ -242,11 +242,13 @@ class Pipeline:
 
     def _write_rollout(self, directory: Path, record: dict, summary: dict, save_record) -> None:
         """All of a rollout's files, written in a private temp directory renamed into place."""
-        tmp = self.rollout_dir / f"{TMP_PREFIX}{directory.name}-{os.getpid()}-{secrets.token_hex(4)}"
+        name = f"{TMP_PREFIX}{directory.name}-{os.getpid()}-{secrets.token_hex(4)}"
+        tmp = self.rollout_dir / name
         tmp.mkdir()
         try:
             save_record(record, tmp / "trajectory.npz")
-            poses = poses_from_qpos(record["qpos"], float(record["dt"]), contacts=record["contacts"])
+            poses = poses_from_qpos(record["qpos"], float(record["dt"]),
+                                    contacts=record["contacts"])
             (tmp / "poses.json").write_text(json.dumps(poses, separators=(",", ":")))
             (tmp / "summary.json").write_text(json.dumps(summary, indent=1))
             try:

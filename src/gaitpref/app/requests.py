@@ -13,8 +13,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, BeforeValidator, Field, StrictInt, StrictStr
 from pydantic_core import PydanticCustomError
 
-from gaitpref.language.base import (MAX_DESCRIPTION, MAX_FEEDBACK, check_description,
-                                    check_feedback, check_text)
+from gaitpref.language.base import check_description, check_feedback, check_text
 from gaitpref.language.config import BACKENDS
 from gaitpref.language.errors import LanguageError
 
@@ -130,7 +129,3 @@ def validation_message(errors: list[dict]) -> str:
         return f"{where} must be one of {ctx.get('expected')}, got {got}"
     return f"{where}: {e.get('msg')}"
 
-
-__all__ = ["N_MIN", "N_MAX", "MAX_NAME", "MAX_DESCRIPTION", "MAX_FEEDBACK", "SessionRequest",
-           "RankingRequest", "EmptyRequest", "BehaviourRequest", "TrialRequest",
-           "FeedbackRequest", "RatingsRequest", "validation_message"]

@@ -29,11 +29,13 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from gaitpref.app.pipeline import Learned, Pipeline
 from gaitpref.app.poses import model_geoms
-from gaitpref.app.requests import (MAX_DESCRIPTION, N_MAX, N_MIN, BehaviourRequest, EmptyRequest,
-                                   RankingRequest, SessionRequest, validation_message)
+from gaitpref.app.requests import (N_MAX, N_MIN, BehaviourRequest, EmptyRequest, RankingRequest,
+                                   SessionRequest, validation_message)
 from gaitpref.app.store import NewCandidate, NewResult, Store, StoreConflict
+from gaitpref.app.views import behaviour_json, candidate_json, is_study, result_json
 from gaitpref.errors import GaitprefError
-from gaitpref.task.omega import COMPONENTS, Omega, describe
+from gaitpref.language.base import MAX_DESCRIPTION
+from gaitpref.task.omega import COMPONENTS, Omega
 
 log = logging.getLogger("gaitpref.app")
 
@@ -41,7 +43,6 @@ T = TypeVar("T")
 
 DEFAULT_N = 4
 MAX_BODY = 64 * 1024  # bytes: the largest body any route needs is a ranking of 9 ids
-LABELS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
 
 
 class ApiError(Exception):
@@ -97,7 +98,7 @@ class Settings:
     data_dir: Path
     db_path: Path | None = None
     backend: str = "offline"
-    policy: str = "learned"  # the shipped PPO policy (`serve --policy controller` for the gait controller)
+    policy: str = "learned"  # the shipped PPO policy; "controller": the gait controller alone
     seconds: float = 10.0
     videos: bool = True
     max_queue: int = 8  # requests admitted to the compute path at once (one computes)
@@ -111,47 +112,6 @@ class Settings:
 
 def static_dir() -> Path:
     return Path(str(resources.files("gaitpref.app").joinpath("static")))
-
-
-# JSON views ----------------------------------------------------------------------------------
-def rollout_urls(digest: str) -> dict:
-    return {"video_url": f"/api/rollouts/{digest}/poses",
-            "poses_url": f"/api/rollouts/{digest}/poses",
-            "mp4_url": f"/api/rollouts/{digest}/video.mp4",
-            "rollout": digest}
-
-
-def is_study(session) -> bool:
-    return session["kind"].startswith("study")
-
-
-def candidate_json(row, blind: bool = False) -> dict:
-    """blind: a user-study set's candidate, without the rationale that names its source."""
-    omega = Omega.from_sequence(json.loads(row["omega"]))
-    return {"id": row["id"], "label": LABELS[row["idx"]], "index": row["idx"],
-            "omega": omega.to_list(), "omega_words": describe(omega),
-            "rationale": "" if blind else row["rationale"], **rollout_urls(row["rollout"]),
-            "summary": json.loads(row["summary"])}
-
-
-def result_json(row) -> dict:
-    omega = Omega.from_sequence(json.loads(row["omega"]))
-    deployed = Omega.from_sequence(json.loads(row["omega_deployed"]))
-    return {"round": row["round"], "omega": omega.to_list(), "omega_deployed": deployed.to_list(),
-            "omega_words": describe(deployed), "gait_weights": dict(zip(COMPONENTS[2:], omega.to_list()[2:])),
-            "uncertainty": json.loads(row["uncertainty"]), "loss": row["loss"],
-            "accuracy": row["accuracy"], **rollout_urls(row["rollout"]),
-            "summary": json.loads(row["summary"]), "created": row["created"]}
-
-
-def behaviour_json(row) -> dict:
-    deployed = Omega.from_sequence(json.loads(row["omega_deployed"]))
-    # No session id: the library is public, and a session id is the key to change it.
-    return {"id": row["id"], "name": row["name"], "round": row["round"], "description": row["description"],
-            "omega": json.loads(row["omega"]), "omega_deployed": deployed.to_list(),
-            "omega_words": describe(deployed), "uncertainty": json.loads(row["uncertainty"]),
-            **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"]),
-            "export_url": f"/api/behaviours/{row['id']}/export", "created": row["created"]}
 
 
 def check_order(order: list[list[str]], ids: list[str]) -> list[list[int]]:

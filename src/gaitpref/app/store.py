@@ -316,8 +316,8 @@ class Store:
     def fix_final_order(self, trial_id: str, order: list[str]) -> list[str]:
         """Store the order of the final behaviours unless one is stored; return the stored one."""
         with self._tx() as db:
-            db.execute("UPDATE study_trials SET final_order = ? WHERE id = ? AND final_order IS NULL",
-                       (dumps(order), trial_id))
+            db.execute("UPDATE study_trials SET final_order = ? "
+                       "WHERE id = ? AND final_order IS NULL", (dumps(order), trial_id))
             row = db.execute("SELECT final_order FROM study_trials WHERE id = ?",
                              (trial_id,)).fetchone()
         return json.loads(row[0])

@@ -187,7 +187,8 @@ class Study:
 
 def trial_urls(trial_id: str, which: str) -> dict:
     base = f"/api/study/trials/{trial_id}/{which}"
-    return {"video_url": f"{base}/poses", "poses_url": f"{base}/poses", "mp4_url": f"{base}/video.mp4"}
+    return {"video_url": f"{base}/poses", "poses_url": f"{base}/poses",
+            "mp4_url": f"{base}/video.mp4"}
 
 
 def attach_study(app: FastAPI, path: Path) -> Study:
