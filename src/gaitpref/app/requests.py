@@ -93,6 +93,21 @@ def _got(value: Any) -> str:
 _JSON_NAMES = {dict: "JSON object", list: "JSON array", str: "string"}
 
 
+_OBJECT = "{where} must be a JSON object, got {got}"
+_INTEGER = "{where} must be an integer, got {got}"
+_MESSAGES = {  # pydantic's error types (pydantic_core's ErrorType) -> our words
+    "missing": "{where} is missing",
+    "string_type": "{where} must be a string, got {got}",
+    "int_type": _INTEGER, "int_parsing": _INTEGER, "int_from_float": _INTEGER,
+    "greater_than_equal": "{where} must be at least {ge}, got {got}",
+    "less_than_equal": "{where} must be at most {le}, got {got}",
+    "list_type": "{where} must be a list, got {got}",
+    "dict_type": _OBJECT, "model_type": _OBJECT, "model_attributes_type": _OBJECT,
+    "too_short": "{where} needs at least {min_length} items",
+    "literal_error": "{where} must be one of {expected}, got {got}",
+}
+
+
 def validation_message(errors: list[dict]) -> str:
     """The first problem of a failed validation, in one line that names the field."""
     if not errors:
@@ -108,24 +123,10 @@ def validation_message(errors: list[dict]) -> str:
         return f"request body must be a JSON object, got {got}"
     if kind == "text":
         return str(e.get("msg"))
-    if kind == "missing":
-        return f"{where} is missing"
-    if kind == "string_type":
-        return f"{where} must be a string, got {got}"
-    if kind in ("int_type", "int_parsing", "int_from_float"):
-        return f"{where} must be an integer, got {got}"
-    if kind == "greater_than_equal":
-        return f"{where} must be at least {ctx.get('ge')}, got {got}"
-    if kind == "less_than_equal":
-        return f"{where} must be at most {ctx.get('le')}, got {got}"
-    if kind == "list_type":
-        return f"{where} must be a list, got {got}"
-    if kind in ("dict_type", "model_type", "model_attributes_type"):
-        return f"{where} must be a JSON object, got {got}"
-    if kind == "too_short":
-        return f"{where} is empty" if ctx.get("min_length") == 1 else \
-            f"{where} needs at least {ctx.get('min_length')} items"
-    if kind == "literal_error":
-        return f"{where} must be one of {ctx.get('expected')}, got {got}"
+    if kind == "too_short" and ctx.get("min_length") == 1:
+        return f"{where} is empty"
+    template = _MESSAGES.get(kind)
+    if template is not None:
+        return template.format(**{**ctx, "where": where, "got": got})
     return f"{where}: {e.get('msg')}"
 
