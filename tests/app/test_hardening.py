@@ -241,6 +241,7 @@ def test_idle_and_trickling_connections_are_closed(server):
         futures = {name: pool.submit(_held_open, server, first, drip, limit)
                    for name, (first, drip) in cases.items()}
         held = {name: f.result() for name, f in futures.items()}
+    print("seconds each connection was held:", {k: round(v, 1) for k, v in held.items()})
     # "kept alive" got its response at once, then uvicorn's keep-alive closed it
     assert KEEP_ALIVE - 1 < held["kept alive"] < KEEP_ALIVE + 3, held
     for name in ("idle", "trickled head", "trickled body"):
