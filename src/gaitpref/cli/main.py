@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 from gaitpref.errors import GaitprefError
@@ -25,8 +26,28 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+# A number, or a list of numbers separated by commas, spaces or '=' (a ranking's ties), that
+# starts with a minus: a value such as `--omega -0.2,-0.1,1,0,0`, never an option (inf and nan
+# too, so that they reach the validation that names them).
+_NUMBER = r"(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|infinity|nan)"
+NEGATIVE_VALUE = re.compile(rf"^-{_NUMBER}(?:[,=\s]+[-+]?{_NUMBER})*[,\s]*$", re.IGNORECASE)
+
+
+class Parser(argparse.ArgumentParser):
+    r"""argparse takes an argument that starts with '-' for an option unless it is one plain
+    negative number (its `_negative_number_matcher`, `^-\d+$|^-\d*\.\d+$`, consulted in
+    `_parse_optional` of CPython 3.11's Lib/argparse.py), so `--omega -0.2,-0.1,1,0,0` fails
+    with "expected one argument". Every parser of the CLI uses this class (subparsers take
+    their parent's class) and so takes any NEGATIVE_VALUE as a value, with a space as with
+    '='. No option of ours looks like a negative number, so none is hidden by it."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_VALUE
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gaitpref", description=__doc__.split("\n")[0])
+    parser = Parser(prog="gaitpref", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         try:
