@@ -6,9 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from language_helpers import start_server
+from language_helpers import HungServer, start_server
 
-_LLM_VARS = ("GAITPREF_LLM_CACHE", "GAITPREF_LLM_BASE_URL", "GAITPREF_LLM_MODEL",
+_LLM_VARS = ("OPENAI_API_KEY", "GAITPREF_LLM_CACHE", "GAITPREF_LLM_BASE_URL", "GAITPREF_LLM_MODEL",
              "GAITPREF_LLM_BACKEND", "GAITPREF_LLM_API_KEY_ENV", "GAITPREF_LLM_TEMPERATURE",
              "GAITPREF_LLM_TIMEOUT_S", "GAITPREF_LLM_MAX_RETRIES")
 
@@ -66,3 +66,13 @@ def chat_server():
     finally:
         server.shutdown()
         server.server_close()
+
+
+@pytest.fixture
+def hung_server():
+    """The base URL of a server that accepts connections and never answers."""
+    server = HungServer()
+    try:
+        yield server.base_url
+    finally:
+        server.close()

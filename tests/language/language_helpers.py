@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ class Reply:
     delay: float = 0.0
     refusal: str | None = None
     finish_reason: str = "stop"
+    echo_auth: bool = False  # an error body that repeats the Authorization header, as some servers do
 
 
 @dataclass
@@ -60,7 +62,10 @@ class _Handler(BaseHTTPRequestHandler):
         if reply.status == 200:
             payload = _completion(body, reply)
         else:
-            payload = {"error": {"message": reply.content or f"status {reply.status}",
+            message = reply.content or f"status {reply.status}"
+            if reply.echo_auth:
+                message += f"; request headers: Authorization: {self.headers.get('Authorization')}"
+            payload = {"error": {"message": message,
                                  "type": "test_error", "code": reply.status}}
         data = json.dumps(payload).encode()
         try:
@@ -102,3 +107,28 @@ def candidates_json(cands, reasoning="step by step: the description implies...")
 
 
 FOUR = [(-0.25, -0.15, "trot"), (-0.5, -0.3, "bound"), (0.0, -0.15, "pace"), (-0.1, 0.0, "trot")]
+
+
+class HungServer:
+    """A loopback TCP server that accepts every connection and never answers (nor closes)."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(16)
+        self.held: list[socket.socket] = []
+        self.base_url = f"http://127.0.0.1:{self.sock.getsockname()[1]}/v1"
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:  # closed
+                return
+            self.held.append(conn)
+
+    def close(self) -> None:
+        self.sock.close()
+        for conn in self.held:
+            conn.close()

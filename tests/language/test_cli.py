@@ -6,6 +6,8 @@ import json
 import os
 import subprocess
 import sys
+import socket
+import time
 
 import pytest
 from language_helpers import FOUR, Reply, candidates_json
@@ -111,3 +113,64 @@ def test_bad_arguments(cache_dir, capsys):
     assert_one_line_error(capsys.readouterr().err, "base_url")
     assert main(["candidates", "a dog", "--backend", "random", "-n", "3", "--json"]) == 0
     assert len(json.loads(capsys.readouterr().out)["candidates"]) == 3
+
+
+def test_a_server_that_never_answers_ends_at_the_deadline(cache_dir, hung_server, tmp_path):
+    (tmp_path / "gaitpref.toml").write_text('[language]\nexamples = "fixed"\n')
+    start = time.monotonic()
+    out = gaitpref("a dog", "--backend", "openai", "--base-url", hung_server, "--model", "m1",
+                   "--config", str(tmp_path / "gaitpref.toml"), cache_dir=cache_dir,
+                   GAITPREF_LLM_TIMEOUT_S="6", GAITPREF_LLM_CACHE="off")
+    elapsed = time.monotonic() - start
+    assert out.returncode == 2 and elapsed < 6 + 4, (elapsed, out.stderr)  # 4 s: start-up
+    waiting, error = out.stderr.strip().splitlines()
+    assert waiting == f"gaitpref: waiting for model 'm1' at {hung_server} (gives up after 6 s: timeout_s)"
+    assert error == (f"gaitpref candidates: error: no answer from {hung_server} (model 'm1') "
+                     "within 6 s (timeout_s)")
+    assert out.stdout == ""
+
+
+def test_the_default_deadline_is_short():
+    from gaitpref.language.config import LanguageConfig
+
+    assert LanguageConfig().timeout_s <= 30
+
+
+SECRET_KEY = "sk-live-0123456789abcdefSECRET"
+
+
+@pytest.mark.parametrize("base_url_userinfo", ["", "alice:hunter2-pw@"])
+def test_an_echoed_api_key_or_url_password_never_reaches_the_error(cache_dir, chat_server,
+                                                                   base_url_userinfo):
+    chat_server.queue(Reply(status=400, content="unsupported parameter", echo_auth=True))
+    url = chat_server.base_url.replace("http://", "http://" + base_url_userinfo)
+    out = gaitpref("a dog", "--backend", "openai", "--base-url", url, "--no-cache",
+                   cache_dir=cache_dir, OPENAI_API_KEY=SECRET_KEY)
+    assert chat_server.requests  # the server did see (and echo) the key
+    assert out.returncode == 2
+    assert_one_line_error(out.stderr, "refused the request (HTTP 400)")
+    assert "unsupported parameter" in out.stderr
+    assert "SECRET" not in out.stderr and "hunter2" not in out.stderr
+    assert "Authorization: Bearer ***" in out.stderr or "Authorization: Basic ***" in out.stderr
+    if base_url_userinfo:
+        assert "http://***@127.0.0.1" in out.stderr
+
+
+def test_url_credentials_are_not_stored_in_the_cache_nor_printed(cache_dir, chat_server):
+    chat_server.queue(Reply(candidates_json(FOUR)))
+    url = chat_server.base_url.replace("http://", "http://alice:hunter2-pw@")
+    out = gaitpref("a dog", "--backend", "openai", "--base-url", url, "--json", cache_dir=cache_dir)
+    assert out.returncode == 0, out.stderr
+    (entry,) = (cache_dir / "llm").rglob("*.json")
+    text = entry.read_text()
+    assert "hunter2" not in text
+    assert json.loads(text)["request"]["base_url"] == chat_server.base_url.replace(
+        "http://", "http://***@")
+    # unreachable: the message names the server without its password
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = gaitpref("a dog", "--backend", "openai", "--max-retries", "0", "--no-cache",
+                   "--base-url", f"http://alice:hunter2-pw@127.0.0.1:{port}/v1", cache_dir=cache_dir)
+    assert out.returncode == 2 and "hunter2" not in out.stderr
+    assert_one_line_error(out.stderr, f"cannot reach the LLM server at http://***@127.0.0.1:{port}/v1")

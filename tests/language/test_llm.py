@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import time
 
+import openai  # noqa: F401 (loaded up front: the deadline tests time the server, not the import)
 import pytest
 from language_helpers import FOUR, Reply, candidates_json
 
@@ -11,6 +13,7 @@ from gaitpref.language.cache import RecordStore
 from gaitpref.language.config import LanguageConfig
 from gaitpref.language.errors import (LLMAuthError, LLMConnectionError, LLMError,
                                       LLMRefusalError, LLMResponseError, LLMTimeoutError)
+from gaitpref.language import llm
 from gaitpref.language.llm import ChatClient, LLMGenerator
 from gaitpref.task.omega import Omega
 
@@ -24,7 +27,7 @@ def make(server, tmp_path, *, cache=False, embedder=None, **cfg) -> LLMGenerator
                             api_key_env="GAITPREF_TEST_KEY", cache=cache,
                             examples="similar" if embedder else "fixed", **cfg)
     store = RecordStore(tmp_path / "llm") if cache else None
-    client = ChatClient(config, store=store, backoff_s=0.01)
+    client = ChatClient(config, store=store)
     return LLMGenerator(config, client=client, embedder=embedder)
 
 
@@ -107,22 +110,55 @@ def test_invalid_every_time_ends_in_one_clear_error(chat_server, tmp_path, bad, 
     assert len(chat_server.requests) == 3
 
 
-def test_slow_answer_past_the_timeout(chat_server, tmp_path):
+def test_slow_answer_past_the_deadline(chat_server, tmp_path):
     chat_server.queue(Reply(VALID, delay=1.0), Reply(VALID, delay=1.0))
-    with pytest.raises(LLMTimeoutError, match=r"within 0.3 s \(2 tries\)"):
+    start = time.monotonic()
+    with pytest.raises(LLMTimeoutError, match=r"no answer from .* \(model 'test-model'\) within 0.3 s"):
         make(chat_server, tmp_path, timeout_s=0.3, max_retries=1).propose("a dog", 4)
+    assert time.monotonic() - start < 0.8
 
 
-def test_slow_once_then_fast_succeeds(chat_server, tmp_path):
-    chat_server.queue(Reply(VALID, delay=1.0), Reply(VALID))
-    assert_four(make(chat_server, tmp_path, timeout_s=0.3, max_retries=1).propose("a dog", 4))
+def test_a_server_that_never_answers_ends_at_the_deadline(hung_server, tmp_path):
+    notices = []
+    config = LanguageConfig(backend="openai", base_url=hung_server, model="slow-model",
+                            cache=False, examples="fixed", timeout_s=1.5, max_retries=2)
+    gen = LLMGenerator(config, client=ChatClient(config, notice=notices.append))
+    start = time.monotonic()
+    with pytest.raises(LLMTimeoutError, match=r"within 1.5 s"):
+        gen.propose("a dog", 4)
+    assert 1.4 < time.monotonic() - start < 2.0
+    assert notices == []  # shorter than NOTICE_AFTER_S: nothing said before the error
+
+
+def test_a_long_wait_says_what_it_waits_for(hung_server, tmp_path, monkeypatch):
+    monkeypatch.setattr(llm, "NOTICE_AFTER_S", 0.2)
+    notices = []
+    config = LanguageConfig(backend="openai", base_url=hung_server, model="slow-model",
+                            cache=False, examples="fixed", timeout_s=1.5, max_retries=0)
+    gen = LLMGenerator(config, client=ChatClient(config, notice=notices.append))
+    with pytest.raises(LLMTimeoutError):
+        gen.propose("a dog", 4)
+    assert notices == [f"gaitpref: waiting for model 'slow-model' at {hung_server} "
+                       "(gives up after 1.5 s: timeout_s)"]
+
+
+def test_reasks_share_one_deadline(chat_server, tmp_path):
+    # each answer is invalid and takes 0.6 s: the second ask is cut at the 1 s deadline,
+    # where one timeout per try would have let three tries run for 1.8 s
+    chat_server.queue(*[Reply("not json", delay=0.6)] * 3)
+    start = time.monotonic()
+    with pytest.raises(LLMTimeoutError, match=r"within 1 s"):
+        make(chat_server, tmp_path, timeout_s=1.0, max_retries=2).propose("a dog", 4)
+    assert time.monotonic() - start < 1.4
+    assert len(chat_server.requests) == 2
 
 
 def test_http_500_then_success(chat_server, tmp_path):
     chat_server.queue(Reply(status=500, content="overloaded"), Reply(VALID))
     gen = make(chat_server, tmp_path)
     assert_four(gen.propose("a dog", 4))
-    assert gen.client.requests_sent == 2
+    # the openai client's own retry (max_retries): one call from here, two HTTP requests
+    assert gen.client.requests_sent == 1 and len(chat_server.requests) == 2
 
 
 def test_http_500_every_time(chat_server, tmp_path):
@@ -156,7 +192,7 @@ def test_connection_refused(tmp_path):
         port = s.getsockname()[1]
     config = LanguageConfig(backend="openai", base_url=f"http://127.0.0.1:{port}/v1",
                             cache=False, max_retries=1, examples="fixed")
-    gen = LLMGenerator(config, client=ChatClient(config, backoff_s=0.01))
+    gen = LLMGenerator(config, client=ChatClient(config))
     with pytest.raises(LLMConnectionError, match=r"cannot reach .* \(2 tries\)"):
         gen.propose("a dog", 4)
 
@@ -177,7 +213,7 @@ def test_record_and_replay(chat_server, tmp_path, monkeypatch):
     chat_server.queue(Reply(VALID))
     config = LanguageConfig(backend="openai", base_url=chat_server.base_url, model="test-model",
                             api_key_env="GAITPREF_TEST_KEY", examples="fixed", cache=True)
-    gen = LLMGenerator(config, client=ChatClient(config, backoff_s=0.01))
+    gen = LLMGenerator(config, client=ChatClient(config))
     assert gen.client.store is None
     gen.propose("a sleepy dog", 4, seed=3)
     assert len(chat_server.requests) == 4

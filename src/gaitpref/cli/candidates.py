@@ -21,8 +21,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="name of the environment variable holding the API key")
     parser.add_argument("--temperature", type=float, default=None)
     parser.add_argument("--timeout", type=float, default=None, dest="timeout_s",
-                        help="seconds to wait for one LLM answer")
-    parser.add_argument("--max-retries", type=int, default=None)
+                        help="seconds the LLM may take in all, retries and re-asks included "
+                             "(default 25)")
+    parser.add_argument("--max-retries", type=int, default=None,
+                        help="re-asks after an invalid answer, and transport retries (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     parser.add_argument("--no-cache", action="store_true",
                         help="do not replay or record LLM exchanges")

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -25,8 +27,10 @@ class LanguageConfig:
     model: str = "gpt-4o-mini"
     api_key_env: str = "OPENAI_API_KEY"  # the *name* of the variable holding the key
     temperature: float = 0.7
-    timeout_s: float = 60.0
-    max_retries: int = 2  # re-asks after an invalid answer, and retries after 5xx/timeouts
+    # seconds one call (propose, best guess, revise, rank) may take in all: every request,
+    # transport retry and re-ask. Short, for an interactive tool; raise it for a slow server
+    timeout_s: float = 25.0
+    max_retries: int = 2  # re-asks after an invalid answer; the openai client's transport retries
     cache: bool = True
     n_examples: int = 6  # in-context examples from the behaviour library
     examples: str = "similar"  # "similar" (nearest by embedding) or "fixed" (a spread subset)
@@ -37,13 +41,14 @@ class LanguageConfig:
         if self.examples not in ("similar", "fixed"):
             raise ConfigError(f"examples must be 'similar' or 'fixed', got {self.examples!r}")
         if not self.base_url.startswith(("http://", "https://")):
-            raise ConfigError(f"base_url must start with http:// or https://, got {self.base_url!r}")
+            raise ConfigError("base_url must start with http:// or https://, got "
+                              f"{redact_url(self.base_url)!r}")
         if not self.model.strip():
             raise ConfigError("model must not be empty")
         if not 0.0 <= self.temperature <= 2.0:
             raise ConfigError(f"temperature must be in [0, 2], got {self.temperature}")
-        if not self.timeout_s > 0:
-            raise ConfigError(f"timeout_s must be positive, got {self.timeout_s}")
+        if not (math.isfinite(self.timeout_s) and 0 < self.timeout_s <= 3600):
+            raise ConfigError(f"timeout_s must be in (0, 3600] seconds, got {self.timeout_s}")
         if not 0 <= self.max_retries <= 10:
             raise ConfigError(f"max_retries must be in [0, 10], got {self.max_retries}")
         if not 0 <= self.n_examples <= 50:
@@ -51,6 +56,16 @@ class LanguageConfig:
 
     def replace(self, **changes: Any) -> "LanguageConfig":
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+_USERINFO = re.compile(r"\b([A-Za-z][A-Za-z0-9+.-]*://)[^/@\s]*@")
+
+
+def redact_url(text: str) -> str:
+    """`text` (a URL, or a message holding URLs) without the user:password (or token) of
+    any URL: `http://user:pw@host` -> `http://***@host`. For messages and the LLM cache,
+    which must never hold a credential."""
+    return _USERINFO.sub(r"\1***@", text)
 
 
 _TYPES = {f.name: f.type for f in fields(LanguageConfig)}

@@ -1,14 +1,24 @@
 """The LLM backend: any server speaking OpenAI chat-completions (OpenAI, Ollama, vLLM,
 llama.cpp's server), through the `openai` client, with record/replay on disk.
 
-Two kinds of retry, each up to config.max_retries: transport (HTTP 5xx/429, timeouts,
-connection errors: the same request again after a short backoff) and validation (the model
-answered but the answer is unusable: it is re-asked with the error). 401/403 fail at once.
+One deadline, `timeout_s` (default 25 s), bounds a whole call (propose, best guess, revise,
+rank): every request, transport retry and re-ask. Two kinds of retry, each up to
+config.max_retries: transport (HTTP 408/409/429/5xx, timeouts, connection errors), done by the
+openai client itself (its `max_retries`, exponential backoff from 0.5 s with jitter, Retry-After
+honoured: openai/_base_client.py `request` and `_retry_plan`, _constants.py), and validation
+(the model answered but the answer is unusable: it is re-asked with the error). 401/403 and
+other 4xx fail at once. The openai client's `timeout` applies to each HTTP attempt separately
+and retries start afresh, so the deadline is kept here: each request runs on a worker thread
+that is waited for only until the deadline. Errors never carry a credential: the API key, a
+`Bearer` token or the user:password of a base URL (`redact`).
 """
 
 from __future__ import annotations
 
 import os
+import re
+import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Callable, Sequence, TypeVar
@@ -17,7 +27,7 @@ from gaitpref.language import prompt
 from gaitpref.language.base import (Candidate, ProposeMixin, Proposal, check_description,
                                     check_n)
 from gaitpref.language.cache import RecordStore
-from gaitpref.language.config import LanguageConfig
+from gaitpref.language.config import LanguageConfig, redact_url
 from gaitpref.language.errors import (LLMAuthError, LLMConnectionError, LLMError,
                                       LLMRefusalError, LLMResponseError, LLMTimeoutError)
 from gaitpref.language.library import Library, load_library
@@ -27,6 +37,20 @@ from gaitpref.task.omega import Omega
 
 T = TypeVar("T")
 MISSING_KEY = "not-set"  # local servers ignore the key; OpenAI answers 401, reported clearly
+NOTICE_AFTER_S = 5.0  # a wait this long gets a line on stderr saying what it waits for
+CONNECT_TIMEOUT_S = 5.0  # the openai client's own default for connecting
+# Bearer tokens and OpenAI-style keys, wherever a server echoes them (headers, error bodies)
+_TOKEN = re.compile(r"(?i)\b(bearer|basic)\s+[^\s\"',;]+|\bsk-[A-Za-z0-9_\-]{6,}")
+
+
+def redact(text: str, secrets: Sequence[str] = ()) -> str:
+    """`text` with each secret, any Bearer/Basic credential, any sk-... key and any URL's
+    user:password replaced by ***."""
+    for secret in secrets:
+        if secret and len(secret) >= 4:
+            text = text.replace(secret, "***")
+    text = _TOKEN.sub(lambda m: f"{m.group(1)} ***" if m.group(1) else "sk-***", text)
+    return redact_url(text)
 
 
 @dataclass(frozen=True)
@@ -37,98 +61,133 @@ class ChatReply:
     cached: bool = False
 
 
+def _stderr_notice(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 class ChatClient:
     """One chat-completions endpoint. The record/replay key is the whole request: base URL
-    (a model name means different weights on different servers), model, messages,
-    temperature and seed. Only answers are recorded, never errors, so a failed exchange is
-    retried on the next run."""
+    (a model name means different weights on different servers; stored without credentials),
+    model, messages, temperature and seed. Only answers are recorded, never errors, so a failed
+    exchange is retried on the next run. `notice` gets the line said when a wait is long."""
 
     def __init__(self, config: LanguageConfig, store: RecordStore | None = None,
-                 backoff_s: float = 0.5) -> None:
+                 notice: Callable[[str], None] = _stderr_notice) -> None:
         self.config = config
         self.base_url = config.base_url.rstrip("/")
+        self.where = redact_url(self.base_url)  # what messages and the cache show
         self.store = store if store is not None else (RecordStore() if cache_enabled(config) else None)
-        self.backoff_s = backoff_s
-        self.requests_sent = 0  # HTTP requests actually sent (tests check replay sends none)
+        self.notice = notice
+        self.requests_sent = 0  # calls sent to the server, not replayed (each may be retried)
         self._client = None
+        self._noticed: float | None = None  # the deadline whose long wait was announced
+
+    def _key(self) -> str:
+        return os.environ.get(self.config.api_key_env, "").strip()
 
     def _openai(self):
         if self._client is None:
             import openai
 
-            key = os.environ.get(self.config.api_key_env, "").strip() or MISSING_KEY
-            self._client = openai.OpenAI(api_key=key, base_url=self.base_url,
-                                         timeout=self.config.timeout_s, max_retries=0)
+            self._client = openai.OpenAI(api_key=self._key() or MISSING_KEY, base_url=self.base_url,
+                                         max_retries=self.config.max_retries)
         return self._client
 
+    def deadline(self) -> float:
+        """The monotonic time by which a call that starts now must end."""
+        return time.monotonic() + self.config.timeout_s
+
     def request(self, messages: Sequence[dict], seed: int) -> dict:
-        return {"base_url": self.base_url, "model": self.config.model,
+        return {"base_url": self.where, "model": self.config.model,
                 "messages": [dict(m) for m in messages],
                 "temperature": self.config.temperature, "seed": int(seed)}
 
-    def complete(self, messages: Sequence[dict], seed: int = 0) -> ChatReply:
+    def complete(self, messages: Sequence[dict], seed: int = 0,
+                 deadline: float | None = None) -> ChatReply:
         req = self.request(messages, seed)
         if self.store is not None:
             hit = self.store.get(req)
             if hit is not None:
                 return ChatReply(hit.get("content"), hit.get("refusal"), hit.get("finish_reason"),
                                  cached=True)
-        reply = self._send(req)
+        reply = self._send(req, self.deadline() if deadline is None else deadline)
         if self.store is not None:
             self.store.put(req, {"content": reply.content, "refusal": reply.refusal,
                                  "finish_reason": reply.finish_reason})
         return reply
 
-    def _send(self, req: dict) -> ChatReply:
+    def _deadline_error(self) -> LLMTimeoutError:
+        return LLMTimeoutError(f"no answer from {self.where} (model {self.config.model!r}) within "
+                               f"{self.config.timeout_s:g} s (timeout_s)")
+
+    def _send(self, req: dict, deadline: float) -> ChatReply:
         import openai
 
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise self._deadline_error()
         client = self._openai()
-        tries = 1 + self.config.max_retries
-        where = self.base_url
-        last: Exception | None = None
-        for attempt in range(tries):
-            if attempt:
-                time.sleep(min(self.backoff_s * 2 ** (attempt - 1), 8.0))
-            self.requests_sent += 1
+        timeout = openai.Timeout(remaining, connect=min(CONNECT_TIMEOUT_S, remaining))
+        outcome: dict = {}
+
+        def call() -> None:
             try:
-                resp = client.chat.completions.create(
-                    model=req["model"], messages=req["messages"],
-                    temperature=req["temperature"], seed=req["seed"])
-            except (openai.AuthenticationError, openai.PermissionDeniedError) as exc:
-                hint = (f"${self.config.api_key_env} is not set"
-                        if not os.environ.get(self.config.api_key_env) else
-                        f"check ${self.config.api_key_env}")
-                raise LLMAuthError(f"{where} rejected the API key (HTTP {exc.status_code}); "
-                                   f"{hint}") from None
-            except openai.NotFoundError:
-                raise LLMError(f"{where}: model {req['model']!r} or the chat-completions "
-                               "endpoint was not found (HTTP 404)") from None
-            except (openai.RateLimitError, openai.InternalServerError) as exc:
-                last = exc
-                continue
-            except openai.APIStatusError as exc:
-                raise LLMError(f"{where} refused the request (HTTP {exc.status_code}): "
-                               f"{one_line(exc.message, 160)}") from None
-            except openai.APITimeoutError as exc:  # before APIConnectionError: a subclass
-                last = exc
-                continue
-            except openai.APIConnectionError as exc:
-                last = exc
-                continue
-            except openai.OpenAIError as exc:  # e.g. a response that is not chat-completions
-                raise LLMError(f"{where} gave an unusable response: {one_line(exc, 160)}") from None
-            if not resp.choices:
-                return ChatReply(None, None, None)
-            choice = resp.choices[0]
-            msg = choice.message
-            return ChatReply(msg.content, getattr(msg, "refusal", None), choice.finish_reason)
-        if isinstance(last, openai.APITimeoutError):
-            raise LLMTimeoutError(f"no answer from {where} within {self.config.timeout_s:g} s "
-                                  f"({tries} tries)")
-        if isinstance(last, openai.APIConnectionError):
-            raise LLMConnectionError(f"cannot reach the LLM server at {where} ({tries} tries)")
-        status = getattr(last, "status_code", "?")
-        raise LLMError(f"the LLM server at {where} kept failing (HTTP {status}, {tries} tries)")
+                outcome["response"] = client.chat.completions.create(
+                    model=req["model"], messages=req["messages"], temperature=req["temperature"],
+                    seed=req["seed"], timeout=timeout)
+            except BaseException as exc:  # handed to the waiting thread
+                outcome["error"] = exc
+
+        # a daemon: if the deadline passes, the thread is left to its own timeout (which ends
+        # by the deadline, or a retry's after it) and never holds up the process's exit
+        worker = threading.Thread(target=call, name="gaitpref-llm", daemon=True)
+        self.requests_sent += 1
+        worker.start()
+        # said once per call, NOTICE_AFTER_S after it started (re-asks included)
+        notice_at = deadline - self.config.timeout_s + NOTICE_AFTER_S
+        worker.join(max(0.0, min(deadline, notice_at) - time.monotonic()))
+        if worker.is_alive() and time.monotonic() < deadline:
+            if self._noticed != deadline:
+                self._noticed = deadline
+                self.notice(f"gaitpref: waiting for model {self.config.model!r} at {self.where} "
+                            f"(gives up after {self.config.timeout_s:g} s: timeout_s)")
+            worker.join(max(0.0, deadline - time.monotonic()))
+        if worker.is_alive():
+            raise self._deadline_error()
+        if "error" in outcome:
+            raise self._typed(outcome["error"], req) from None
+        resp = outcome["response"]
+        if not resp.choices:
+            return ChatReply(None, None, None)
+        choice = resp.choices[0]
+        msg = choice.message
+        return ChatReply(msg.content, getattr(msg, "refusal", None), choice.finish_reason)
+
+    def _typed(self, exc: BaseException, req: dict) -> BaseException:
+        """The gaitpref error for what the openai client raised (after its own retries)."""
+        import openai
+
+        where, tries = self.where, 1 + self.config.max_retries
+        said = lambda e: one_line(redact(str(getattr(e, "message", e)), [self._key()]), 160)  # noqa: E731
+        if isinstance(exc, (openai.AuthenticationError, openai.PermissionDeniedError)):
+            hint = (f"${self.config.api_key_env} is not set" if not self._key()
+                    else f"check ${self.config.api_key_env}")
+            return LLMAuthError(f"{where} rejected the API key (HTTP {exc.status_code}); {hint}")
+        if isinstance(exc, openai.NotFoundError):
+            return LLMError(f"{where}: model {req['model']!r} or the chat-completions endpoint "
+                            "was not found (HTTP 404)")
+        if isinstance(exc, (openai.RateLimitError, openai.InternalServerError)):
+            return LLMError(f"the LLM server at {where} kept failing (HTTP {exc.status_code}, "
+                            f"{tries} tries)")
+        if isinstance(exc, openai.APIStatusError):
+            return LLMError(f"{where} refused the request (HTTP {exc.status_code}): {said(exc)}")
+        if isinstance(exc, openai.APITimeoutError):  # before APIConnectionError: a subclass
+            return self._deadline_error()
+        if isinstance(exc, openai.APIConnectionError):
+            return LLMConnectionError(f"cannot reach the LLM server at {where} ({tries} tries)")
+        if isinstance(exc, openai.OpenAIError):  # e.g. a response that is not chat-completions
+            return LLMError(f"{where} gave an unusable response: {said(exc)}")
+        return exc  # not the client's: a bug, raised as it is
 
 
 def cache_enabled(config: LanguageConfig) -> bool:
@@ -141,11 +200,11 @@ class LLMGenerator(ProposeMixin):
     name = "openai"
 
     def __init__(self, config: LanguageConfig | None = None, *, library: Library | None = None,
-                 embedder=None, client: ChatClient | None = None, backoff_s: float = 0.5) -> None:
+                 embedder=None, client: ChatClient | None = None) -> None:
         self.config = config or LanguageConfig(backend="openai")
         self.library = library or load_library()
         self._embedder = embedder
-        self.client = client or ChatClient(self.config, backoff_s=backoff_s)
+        self.client = client or ChatClient(self.config)
 
     # helpers ----------------------------------------------------------------------------------
     def examples(self, description: str):
@@ -161,12 +220,14 @@ class LLMGenerator(ProposeMixin):
         return [nb.behaviour for nb in self.library.nearest(description, self._embedder, k)]
 
     def _ask(self, messages: list[dict], parse: Callable[[str | None], T], seed: int) -> T:
-        """Send; on an unusable answer, re-ask with the error, up to max_retries times."""
+        """Send; on an unusable answer, re-ask with the error, up to max_retries times, all
+        within one deadline."""
         messages = list(messages)
         tries = 1 + self.config.max_retries
+        deadline = self.client.deadline()
         last: InvalidAnswer | None = None
         for _ in range(tries):
-            reply = self.client.complete(messages, seed)
+            reply = self.client.complete(messages, seed, deadline)
             try:
                 if reply.refusal:
                     raise Refusal(f"the model declined: {one_line(reply.refusal, 160)}")
