@@ -20,7 +20,7 @@ FLAGS = [
     (["learn", "--rollouts", "a", "b"], "--ranking", "ranking", "-1,0", "-1,0"),
     (["learn", "--rollouts", "a", "b"], "--ranking", "ranking", "-1=0", "-1=0"),
     (["study", "--out", "x"], "--n", "n", "-4,8", (-4, 8)),
-    (["rollout", "--omega", "0,0,1,0,0", "--out", "x"], "--seed", "seed", "-1", -1),
+    (["rollout", "--omega", "0,0,1,0,0", "--out", "x"], "--seconds", "seconds", "-1", -1.0),
 ]
 
 

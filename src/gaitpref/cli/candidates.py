@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 
+from gaitpref.cli.checks import non_negative_int
+
 BACKEND_CHOICES = ("offline", "openai", "random")
 
 
@@ -25,7 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(default 25)")
     parser.add_argument("--max-retries", type=int, default=None,
                         help="re-asks after an invalid answer, and transport retries (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="sampling seed (default 0)")
     parser.add_argument("--no-cache", action="store_true",
                         help="do not replay or record LLM exchanges")
     parser.add_argument("--config", default=None, help="a gaitpref.toml (default ./gaitpref.toml)")

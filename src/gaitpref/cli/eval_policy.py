@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from gaitpref.cli.checks import non_negative_int, prepare_output_file
 from gaitpref.errors import ConfigError
 
 
@@ -18,7 +19,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gaits", default="trot,pace,bound", help="comma list of gaits")
     parser.add_argument("--random", type=int, default=15, help="random omegas besides the grid")
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--json", type=Path, help="also write every result here")
 
 
@@ -49,13 +50,14 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"unknown condition or gait {bad[0] if bad else ''!r}")
     if args.random < 0 or not 0.5 <= args.seconds <= 600:
         raise ConfigError("--random must be >= 0 and --seconds between 0.5 and 600")
+    if args.json:
+        prepare_output_file(args.json, "--json")
     factory = policy_factory(args.policy)
     results = evaluate(factory, conditions, args.random, args.seconds, args.seed, gaits)
     print(table(results, f"policy: {args.policy}"))
     for line in falls(results):
         print(f"fell: {line}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps([{"condition": r.condition, "set": r.set, "omega": r.omega.to_list(),
                                           "vel_err": r.vel_err, "pitch_err": r.pitch_err,
                                           "gait_match": r.gait_match, "fell": r.fell} for r in results],

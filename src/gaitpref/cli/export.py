@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gaitpref.cli.checks import prepare_output_file
 from gaitpref.errors import ConfigError
 
 TOLERANCE = 1e-5
@@ -17,6 +18,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    prepare_output_file(args.out, "--out")
     checkpoint = args.checkpoint
     if checkpoint == "learned":
         from gaitpref.policies.learned import default_checkpoint_path

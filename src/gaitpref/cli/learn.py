@@ -15,6 +15,7 @@ import json
 import math
 from pathlib import Path
 
+from gaitpref.cli.checks import non_negative_int, prepare_output_dir
 from gaitpref.errors import ConfigError, TrajectoryError
 
 
@@ -36,7 +37,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gait-prior-weight", type=float, default=None,
                         help="prior toward the candidates' gait mix (default 0.1)")
     parser.add_argument("--optimizer", choices=["lbfgs", "adam"], default="lbfgs")
-    parser.add_argument("--seed", type=int, default=0, help="seed (random segments, rollout)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed (random segments, rollout)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--rollout-out", type=Path, default=None, metavar="DIR",
                         help="also roll out the deployed omega and write it to DIR")
@@ -94,7 +96,9 @@ def run(args: argparse.Namespace) -> int:
     config = _config(args)
     if args.seconds is not None and not 0.1 <= args.seconds <= 600:
         raise ConfigError(f"--seconds must be between 0.1 and 600, got {args.seconds:g}")
-    records = _load(list(args.rollouts))
+    records = _load(list(args.rollouts))  # each validated by load_record
+    if args.rollout_out is not None:
+        prepare_output_dir(args.rollout_out, "--rollout-out")
 
     import torch
 

@@ -45,6 +45,31 @@ class Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_VALUE
 
+    def error(self, message: str):
+        """One line, like every other error of the CLI (argparse adds the usage; --help has it)."""
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        """Also refuse text arguments that are not UTF-8: Python hands such bytes of argv on
+        as lone surrogates, which fail later wherever the text is encoded. Paths are exempt
+        (type=Path): a file name may be any bytes."""
+        namespace, extras = super().parse_known_args(args, namespace)
+        for action in self._actions:
+            value = getattr(namespace, action.dest, None)
+            for item in value if isinstance(value, (list, tuple)) else [value]:
+                if isinstance(item, str) and not _is_utf8(item):
+                    name = action.option_strings[-1] if action.option_strings else f"the {action.dest}"
+                    self.error(f"{name} is not valid UTF-8 text")
+        return namespace, extras
+
+
+def _is_utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="gaitpref", description=__doc__.split("\n")[0])

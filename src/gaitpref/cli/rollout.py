@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from gaitpref.cli.checks import non_negative_int, prepare_output_dir
 from gaitpref.errors import ConfigError
 
 
@@ -14,7 +15,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="velocity,pitch,trot,pace,bound e.g. 0.25,0.15,1,0,0")
     parser.add_argument("--policy", default="controller", choices=["controller", "learned"])
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--no-video", action="store_true", help="skip video.mp4")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
 
@@ -22,9 +23,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from gaitpref.task.omega import Omega
 
-    omega = Omega.parse(args.omega)  # validate before loading anything heavy
+    omega = Omega.parse(args.omega).check_gait()  # validate before loading anything heavy
     if not 0.1 <= args.seconds <= 600:
         raise ConfigError(f"--seconds must be between 0.1 and 600, got {args.seconds:g}")
+    prepare_output_dir(args.out, "--out")
     from gaitpref.rollout import RolloutSpec, rollout_batch, write_rollout
 
     spec = RolloutSpec(seconds=args.seconds, seed=args.seed, policy=args.policy)

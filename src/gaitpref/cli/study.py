@@ -6,6 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
+from gaitpref.cli.checks import prepare_output_dir
 from gaitpref.errors import ConfigError
 
 
@@ -43,6 +44,10 @@ def run(args: argparse.Namespace) -> int:
     config = StudyConfig(methods=methods, n_values=tuple(args.n), seeds=args.seeds,
                          backend=args.backend, noise=args.noise, rationality=args.rationality,
                          seconds=args.seconds, jobs=args.jobs)
+    from gaitpref.preference.oracle import OracleUser
+
+    OracleUser(tasks[0].omega, rationality=config.rationality, mistake_rate=config.noise)  # checks both
+    prepare_output_dir(args.out, "--out")
     start = time.perf_counter()
     rows = run_study(tasks, config, args.out, progress=not args.no_progress)
     elapsed = time.perf_counter() - start

@@ -8,6 +8,7 @@ import signal
 import sys
 from pathlib import Path
 
+from gaitpref.cli.checks import non_negative_int
 from gaitpref.errors import ConfigError
 
 
@@ -19,7 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", type=Path, help="continue the run in this directory (or checkpoint); "
                                                     "with --config, continue its weights under that config")
     parser.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")
-    parser.add_argument("--seed", type=int)
+    parser.add_argument("--seed", type=non_negative_int)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

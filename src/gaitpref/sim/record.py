@@ -22,6 +22,11 @@ from gaitpref.errors import TrajectoryError
 STEP_KEYS = ("time", "qpos", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel",
              "forward_velocity", "pitch", "contacts", "joint_pos", "joint_vel", "action", "torque")
 META_KEYS = ("dt", "omega", "fell", "unstable")
+# per-step shapes (after T) that load_record checks; the joint arrays share joint_pos's, and
+# qpos may have any width (it depends on the model)
+_STEP_SHAPES = {"time": (), "forward_velocity": (), "pitch": (), "base_pos": (3,),
+                "base_quat": (4,), "base_lin_vel": (3,), "base_ang_vel": (3,), "contacts": (4,)}
+_JOINT_KEYS = ("joint_pos", "joint_vel", "action", "torque")
 
 
 def save_record(record: dict[str, np.ndarray], path: Path) -> None:
@@ -33,23 +38,65 @@ def save_record(record: dict[str, np.ndarray], path: Path) -> None:
 
 
 def load_record(path: Path) -> dict[str, np.ndarray]:
-    """Load a trajectory from a rollout directory or a .npz file."""
+    """Load a trajectory from a rollout directory or a .npz file, checked key by key: shapes,
+    numbers, finiteness, contacts in {0, 1}, time increasing, dt one positive number, omega a
+    valid Omega. A damaged or foreign file is a TrajectoryError naming it, never a traceback
+    (or a NaN) from whatever reads it next."""
+    from gaitpref.errors import OmegaError
+    from gaitpref.task.omega import Omega
+
     path = Path(path)
     if path.is_dir():
         path = path / "trajectory.npz"
     if not path.exists():
         raise TrajectoryError(f"no trajectory at {path}")
     try:
-        with np.load(path) as data:
+        with np.load(path, allow_pickle=False) as data:
             record = {k: data[k] for k in data.files}
     except Exception as exc:  # corrupt or foreign file
         raise TrajectoryError(f"cannot read trajectory {path}: {exc}") from None
     missing = [k for k in STEP_KEYS + META_KEYS if k not in record]
     if missing:
         raise TrajectoryError(f"trajectory {path} lacks {', '.join(missing)}")
-    lengths = {len(record[k]) for k in STEP_KEYS}
-    if len(lengths) != 1:
-        raise TrajectoryError(f"trajectory {path} has steps of different lengths")
+
+    def bad(message: str) -> TrajectoryError:
+        return TrajectoryError(f"trajectory {path}: {message}")
+
+    for key in STEP_KEYS + META_KEYS:
+        kind = record[key].dtype.kind
+        if kind not in "biuf":
+            raise bad(f"{key} is not numeric ({record[key].dtype})")
+    n_steps = len(record["time"]) if record["time"].ndim else 0
+    if n_steps < 1:
+        raise bad("time has no steps")
+    joints = record["joint_pos"].shape[1:]  # the robot's joint count, whatever the model
+    for key in STEP_KEYS:
+        arr = record[key]
+        want = _STEP_SHAPES.get(key, joints if key in _JOINT_KEYS else None)
+        ok = arr.ndim >= 1 and len(arr) == n_steps and (
+            arr.shape[1:] == want if want is not None else arr.ndim == 2)
+        if not ok:
+            dims = ["T", *(map(str, want) if want is not None else ["n"])]
+            expected = f"({dims[0]},)" if len(dims) == 1 else f"({', '.join(dims)})"
+            raise bad(f"{key} has shape {arr.shape}, expected {expected} with T = {n_steps}")
+        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            step = int(np.argwhere(~np.isfinite(arr))[0][0])
+            raise bad(f"{key} is not finite (NaN or inf at step {step})")
+    if not np.all(np.isin(record["contacts"], (0, 1))):
+        raise bad("contacts must be 0 or 1")
+    if n_steps > 1 and not np.all(np.diff(record["time"]) > 0):
+        raise bad("time must increase from step to step")
+    dt = record["dt"]
+    if dt.size != 1 or not np.isfinite(dt).all() or not float(dt.reshape(-1)[0]) > 0:
+        raise bad(f"dt must be one positive number of seconds, got {dt.tolist()!r}")
+    record["dt"] = np.asarray(float(dt.reshape(-1)[0]))
+    for key in ("fell", "unstable"):
+        if record[key].size != 1:
+            raise bad(f"{key} must be one flag, got shape {record[key].shape}")
+    try:
+        Omega.from_sequence(np.asarray(record["omega"]).reshape(-1))
+    except OmegaError as exc:
+        raise bad(str(exc)) from None
     return record
 
 

@@ -26,9 +26,13 @@ def default_tasks_path() -> Path:
 def load_tasks(path: Path | None = None) -> list[StudyTask]:
     path = Path(path) if path else default_tasks_path()
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"tasks file {path} does not exist") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"tasks file {path} is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:  # a folder, no permission
+        raise ConfigError(f"cannot read tasks file {path}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"tasks file {path} is not valid TOML: {exc}") from None
     entries = data.get("task")

@@ -108,6 +108,15 @@ class Omega:
     def gait_index(self) -> int:
         return GAITS.index(self.gait)
 
+    def check_gait(self) -> "Omega":
+        """Self, if some gait weight is above 0. The deployed gait is the largest weight, so an
+        omega with none (e.g. typed as 0.1,0,0,0,0) would silently run the first gait."""
+        if not np.any(self.gait_weights > 0):
+            example = Omega(self.velocity, self.pitch, *one_hot(GAITS[0]))
+            raise OmegaError(f"omega {self} has no gait: give trot, pace or bound a weight "
+                             f"above 0, e.g. {example}")
+        return self
+
     def deployed(self) -> "Omega":
         return Omega(self.velocity, self.pitch, *one_hot(self.gait))
 
