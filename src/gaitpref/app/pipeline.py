@@ -219,7 +219,6 @@ class Pipeline:
     # rollouts -----------------------------------------------------------------------------
     def simulate(self, omegas: Sequence[Omega], seed: int = 0) -> list[StoredRollout]:
         from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
-        from gaitpref.sim.record import save_record
 
         with self._compute:
             records = rollout_batch(list(omegas), RolloutSpec(seconds=self.seconds, seed=seed,
@@ -234,14 +233,16 @@ class Pipeline:
                     summary = json.loads(summary_path.read_text())
                 else:
                     summary = summarize(record, omega)
-                    self._write_rollout(directory, record, summary, save_record)
+                    self._write_rollout(directory, record, summary)
                 stored.append(StoredRollout(digest, omega, summary, directory))
         if self.videos:
             self.videos.enqueue([s.hash for s in stored])
         return stored
 
-    def _write_rollout(self, directory: Path, record: dict, summary: dict, save_record) -> None:
+    def _write_rollout(self, directory: Path, record: dict, summary: dict) -> None:
         """All of a rollout's files, written in a private temp directory renamed into place."""
+        from gaitpref.sim.record import save_record
+
         name = f"{TMP_PREFIX}{directory.name}-{os.getpid()}-{secrets.token_hex(4)}"
         tmp = self.rollout_dir / name
         tmp.mkdir()
