@@ -4,7 +4,11 @@ packages, so an API change there is fixed here.
 
 Rollouts are stored as files named by content hash under `<data_dir>/rollouts/<hash>/`:
 trajectory.npz (the full record), poses.json (browser playback), summary.json and, once
-rendered, video.mp4. A rollout is written whole into `.tmp-<hash>-<pid>-<random>/` and renamed
+rendered, video.mp4. A caller that wants playback at once (`simulate(on_preview=...)`) first
+gets the poses of the rollouts' first PREVIEW_SECONDS, simulated on their own: the rollout is
+deterministic for a seed and a batch, so that preview is exactly the full rollout's beginning
+(checked in tests/app/test_stream.py) and the page plays on without a seam when the rest
+arrives. It costs PREVIEW_SECONDS more simulation (rollout_batch has no per-step hook). A rollout is written whole into `.tmp-<hash>-<pid>-<random>/` and renamed
 into place, so `<hash>/` either holds all three files or does not exist; a start sweeps the
 temp directories of dead processes (a SIGKILL mid-write) and stale render temps."""
 
@@ -19,9 +23,9 @@ import secrets
 import shutil
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -31,6 +35,7 @@ from gaitpref.task.omega import COMPONENTS, GAITS, LOWER, UPPER, Omega, one_hot
 log = logging.getLogger("gaitpref.app")
 
 ROLLOUT_SECONDS = 10.0
+PREVIEW_SECONDS = 2.0  # simulated first and sent at once: playback starts before the rest exists
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,33 @@ class Learned:
     loss: float
     accuracy: float | None
     seconds: float
+    # P(gait) from the learner where it gives one ({trot, pace, bound} -> probability); None
+    # from a learner that does not
+    gait_probabilities: dict[str, float] | None = None
+
+
+def gait_probabilities_of(result) -> dict[str, float] | None:
+    """The learner's gait probabilities in the app's form, if its result carries them (a
+    mapping by gait name or a sequence in GAITS order); None otherwise or if malformed."""
+    raw = getattr(result, "gait_probabilities", None)
+    if raw is None:
+        return None
+    try:
+        items = dict(raw) if hasattr(raw, "keys") else dict(zip(GAITS, list(np.asarray(raw, float))))
+        probs = {g: float(items[g]) for g in GAITS}
+    except (KeyError, TypeError, ValueError):
+        log.warning("the learner's gait_probabilities are not {trot, pace, bound}: %r", raw)
+        return None
+    if not all(math.isfinite(p) and 0 <= p <= 1 for p in probs.values()):
+        return None
+    return probs
+
+
+def robot_command_json(omega: Omega) -> dict:
+    """What to tell a real Pupper v3 to play `omega` (gaitpref.deploy.commands)."""
+    from gaitpref.deploy.commands import robot_command
+
+    return robot_command(omega).to_json()
 
 
 TMP_PREFIX = ".tmp-"
@@ -127,7 +159,16 @@ class Pipeline:
     # set-up -------------------------------------------------------------------------------
     def warm_up(self) -> None:
         """Load the default generator (embedding model), the policy and MuJoCo once, so the
-        first request is as fast as the rest."""
+        first request is as fast as the rest.
+
+        One torch thread: the server's tensors are tiny (a batch of 1-9 policy steps, a fit
+        over a few rollouts), and a second intra-op thread only adds synchronisation. Measured
+        on the project's loaded 2-core machine: a 10 s rollout of the learned behaviour 0.77 s
+        with one thread vs 5.7 s with two, a fit 0.11 s vs 1.4 s, 4 candidates 1.0-2.0 s either
+        way (gaitpref learn does the same)."""
+        import torch
+
+        torch.set_num_threads(1)
         self.generator(self.default_backend)
         if self._embedder is not None:  # loads the sentence-embedding model now, not on request 1
             self._embedder.encode(["warm up"])
@@ -217,13 +258,26 @@ class Pipeline:
         return out
 
     # rollouts -----------------------------------------------------------------------------
-    def simulate(self, omegas: Sequence[Omega], seed: int = 0) -> list[StoredRollout]:
+    def busy(self) -> bool:
+        """Whether a simulation or fit is running now (a new one would wait for it)."""
+        return self._compute.locked()
+
+    def simulate(self, omegas: Sequence[Omega], seed: int = 0,
+                 on_preview: Callable[[list[dict]], None] | None = None) -> list[StoredRollout]:
+        """Simulate and store the rollouts of `omegas`. on_preview(poses), one playback dict
+        per omega, is called as soon as their first PREVIEW_SECONDS exist (with the whole
+        rollouts' poses when they are no longer than that)."""
         from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 
+        spec = RolloutSpec(seconds=self.seconds, seed=seed, policy=self.policy_name)
         with self._compute:
-            records = rollout_batch(list(omegas), RolloutSpec(seconds=self.seconds, seed=seed,
-                                                              policy=self.policy_name),
-                                    policy=self._get_policy())
+            if on_preview is not None and self.seconds > PREVIEW_SECONDS:
+                head = rollout_batch(list(omegas), replace(spec, seconds=PREVIEW_SECONDS),
+                                     policy=self._get_policy())
+                on_preview([playback(r) for r in head])
+            records = rollout_batch(list(omegas), spec, policy=self._get_policy())
+            if on_preview is not None and self.seconds <= PREVIEW_SECONDS:
+                on_preview([playback(r) for r in records])
             stored = []
             for omega, record in zip(omegas, records):
                 digest = content_hash(record)
@@ -248,9 +302,7 @@ class Pipeline:
         tmp.mkdir()
         try:
             save_record(record, tmp / "trajectory.npz")
-            poses = poses_from_qpos(record["qpos"], float(record["dt"]),
-                                    contacts=record["contacts"])
-            (tmp / "poses.json").write_text(json.dumps(poses, separators=(",", ":")))
+            (tmp / "poses.json").write_text(json.dumps(playback(record), separators=(",", ":")))
             (tmp / "summary.json").write_text(json.dumps(summary, indent=1))
             try:
                 os.rename(tmp, directory)
@@ -296,11 +348,16 @@ class Pipeline:
             unc[name] = float(u) if math.isfinite(u) else None
         return Learned(result.omega, result.deployed, unc, float(result.loss),
                        None if result.accuracy is None else float(result.accuracy),
-                       float(result.seconds))
+                       float(result.seconds), gait_probabilities_of(result))
 
     def close(self) -> None:
         if self.videos:
             self.videos.stop()
+
+
+def playback(record: dict) -> dict:
+    """A rollout's poses for the browser (see poses.poses_from_qpos)."""
+    return poses_from_qpos(record["qpos"], float(record["dt"]), contacts=record["contacts"])
 
 
 def _valid_hash(digest: str) -> bool:

@@ -13,12 +13,12 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, BeforeValidator, Field, StrictInt, StrictStr
 from pydantic_core import PydanticCustomError
 
+from gaitpref.app.store import MAX_NAME
 from gaitpref.language.base import check_description, check_feedback, check_text
 from gaitpref.language.config import BACKENDS
 from gaitpref.language.errors import LanguageError
 
 N_MIN, N_MAX = 2, 9
-MAX_NAME = 100
 MAX_PARTICIPANT = 100
 
 
@@ -56,6 +56,15 @@ class EmptyRequest(BaseModel):
 
 class BehaviourRequest(BaseModel):
     name: Name
+    session_id: StrictStr
+
+
+class RenameRequest(BaseModel):
+    name: Name
+    session_id: StrictStr  # the key: the session the behaviour was saved from
+
+
+class DeleteRequest(BaseModel):
     session_id: StrictStr
 
 

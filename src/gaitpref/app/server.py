@@ -3,10 +3,19 @@
 Bodies are pydantic models (gaitpref.app.requests): FastAPI validates them before a handler
 runs, and the exception handlers here turn every failure (validation, a rule of the round,
 an unknown route) into a 4xx with one line, {"error": "<what is wrong>"}; never a 500 for
-bad input. Handlers hold no SQL: every read and write is a Store method."""
+bad input. Handlers hold no SQL: every read and write is a Store method.
+
+Streaming: the requests that simulate (a new session, a ranking, a refine) answer with one
+JSON object as before, or, when the request says `Accept: application/x-ndjson`, with a
+stream of JSON lines as the work goes: {"event": "progress", "stage", "text"}, "learned"
+(the fitted result before its rollout), "preview" (the poses of the first PREVIEW_SECONDS,
+so the page plays them at once), then "done" ({"status", "body"}: the usual answer) or
+"error" ({"status", "error"}). Whatever fails before the first line (validation, a busy
+queue, the language model) is an ordinary error response."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import math
@@ -23,16 +32,18 @@ from typing import Callable, Iterator, TypeVar
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from gaitpref.app.pipeline import Learned, Pipeline
+from gaitpref.app.pipeline import PREVIEW_SECONDS, Learned, Pipeline, robot_command_json
 from gaitpref.app.poses import model_geoms
-from gaitpref.app.requests import (N_MAX, N_MIN, BehaviourRequest, EmptyRequest, RankingRequest,
-                                   SessionRequest, validation_message)
-from gaitpref.app.store import NewCandidate, NewResult, Store, StoreConflict
-from gaitpref.app.views import behaviour_json, candidate_json, is_study, result_json
+from gaitpref.app.requests import (N_MAX, N_MIN, BehaviourRequest, DeleteRequest, EmptyRequest,
+                                   RankingRequest, RenameRequest, SessionRequest,
+                                   validation_message)
+from gaitpref.app.store import NameTaken, NewCandidate, NewResult, Store, StoreConflict
+from gaitpref.app.views import (behaviour_json, candidate_fields, candidate_json, is_study,
+                                relative_json, result_fields, result_json)
 from gaitpref.errors import GaitprefError
 from gaitpref.language.base import MAX_DESCRIPTION
 from gaitpref.task.omega import COMPONENTS, Omega
@@ -43,14 +54,23 @@ T = TypeVar("T")
 
 DEFAULT_N = 4
 MAX_BODY = 64 * 1024  # bytes: the largest body any route needs is a ranking of 9 ids
+NDJSON = "application/x-ndjson"
+
+Emit = Callable[[dict], None]
+
+
+def _quiet(event: dict) -> None:
+    """emit for a caller that wants no stream (JSON answers, the study)."""
 
 
 class ApiError(Exception):
-    def __init__(self, status: int, message: str, headers: dict[str, str] | None = None) -> None:
+    def __init__(self, status: int, message: str, headers: dict[str, str] | None = None,
+                 extra: dict | None = None) -> None:
         super().__init__(message)
         self.status = status
         self.message = message
         self.headers = headers
+        self.extra = extra  # more fields of the error body (e.g. a suggested name)
 
 
 class ComputeQueue:
@@ -65,32 +85,91 @@ class ComputeQueue:
         self.admitted = 0
         self.mean_s = 5.0  # a first guess at one request's compute, replaced as they finish
         self._lock = threading.Lock()
+        self._tasks: set[asyncio.Future] = set()
 
     def retry_after(self) -> int:
         return max(1, min(120, math.ceil(self.mean_s)))
 
-    @contextmanager
-    def admit(self) -> Iterator[None]:
+    def _enter(self) -> tuple[int, float]:
         with self._lock:
             if self.admitted >= self.limit:
                 raise ApiError(503, f"the server is busy: {self.admitted} requests are waiting "
                                     "for the simulator; try again shortly",
                                {"Retry-After": str(self.retry_after())})
             self.admitted += 1
-            ahead = self.admitted
-        t0 = time.monotonic()
+            return self.admitted, time.monotonic()
+
+    def _leave(self, ticket: tuple[int, float]) -> None:
+        ahead, t0 = ticket
+        each = (time.monotonic() - t0) / ahead  # it waited for those ahead of it, then ran
+        with self._lock:
+            self.admitted -= 1
+            self.mean_s = 0.7 * self.mean_s + 0.3 * each
+
+    @contextmanager
+    def admit(self) -> Iterator[None]:
+        ticket = self._enter()
         try:
             yield
         finally:
-            each = (time.monotonic() - t0) / ahead  # it waited for those ahead of it, then ran
-            with self._lock:
-                self.admitted -= 1
-                self.mean_s = 0.7 * self.mean_s + 0.3 * each
+            self._leave(ticket)
 
     async def run(self, fn: Callable[..., T], *args) -> T:
         """fn(*args) in the thread pool, admitted to the compute path."""
         with self.admit():
             return await run_in_threadpool(fn, *args)
+
+    async def stream(self, fn: Callable[..., dict], *args, status: int = 200) -> Response:
+        """fn(*args, emit=...) in the thread pool, admitted to the compute path, answered as
+        NDJSON: each emitted event as it happens, then "done" with fn's answer. The work runs
+        to its end even if the client leaves (its results are stored: a reload finds them)."""
+        ticket = self._enter()  # a 503 before anything is sent
+        loop = asyncio.get_running_loop()
+        events: asyncio.Queue = asyncio.Queue()
+
+        def put(item) -> None:
+            loop.call_soon_threadsafe(events.put_nowait, item)
+
+        def work() -> None:
+            try:
+                put(("done", fn(*args, emit=lambda event: put(("event", event)))))
+            except Exception as exc:  # noqa: BLE001 (sent to the client as an error event)
+                put(("error", exc))
+
+        async def run_work() -> None:
+            try:
+                await run_in_threadpool(work)
+            finally:
+                self._leave(ticket)
+
+        task = asyncio.ensure_future(run_work())
+        self._tasks.add(task)  # the loop keeps only weak references to tasks
+        task.add_done_callback(self._tasks.discard)
+        first = await events.get()
+        if first[0] == "error":  # nothing sent yet: an ordinary error response
+            raise first[1]
+
+        async def lines():
+            item = first
+            while True:
+                kind, value = item
+                if kind == "event":
+                    yield _line(value)
+                elif kind == "done":
+                    yield _line({"event": "done", "status": status, "body": value})
+                    return
+                else:
+                    code, message, _ = error_of(value)
+                    yield _line({"event": "error", "status": code, "error": message})
+                    return
+                item = await events.get()
+
+        return StreamingResponse(lines(), status_code=status, media_type=NDJSON,
+                                 headers={"Cache-Control": "no-store"})
+
+
+def _line(event: dict) -> bytes:
+    return json.dumps(event, separators=(",", ":")).encode() + b"\n"
 
 
 @dataclass(frozen=True)
@@ -174,30 +253,68 @@ class App:
 
     # sessions ---------------------------------------------------------------------------------
     def create_session(self, description: str, n: int, backend: str, kind: str = "interactive",
-                       checked: bool = False) -> dict:
+                       checked: bool = False, emit: Emit = _quiet) -> dict:
         """checked: the caller made room already (a study trial starts two sessions)."""
         if not checked:
             self.check_room(new_sessions=1)
         proposals = self.pipeline.propose(description, n, seed=0, backend=backend)
-        candidates = self._simulate_candidates(proposals)
         # The id is the session's only key (whoever has it may rank, refine and save): 128
         # random bits, and never listed anywhere public.
         session_id = secrets.token_hex(16)
+        head = {"session_id": session_id, "round": 1, "description": description, "n": n,
+                "source": "language", "relative_to": None}
+        candidates = self._simulate_candidates(proposals, emit, head)
         self.store.create_session(session_id, description, n, backend, self.settings.policy, kind,
                                   candidates)
         return self.round_json(session_id, 1)
 
-    def _simulate_candidates(self, proposals: list[tuple[Omega, str]]) -> list[NewCandidate]:
-        stored = self.pipeline.simulate([o for o, _ in proposals])
-        return [NewCandidate("c" + secrets.token_hex(5), omega.to_list(), why, s.hash, s.summary)
-                for (omega, why), s in zip(proposals, stored)]
+    def _simulate_candidates(self, proposals: list[tuple[Omega, str]], emit: Emit, head: dict,
+                             last: Omega | None = None) -> list[NewCandidate]:
+        """The candidates' rollouts; `emit` gets a "preview" of them (their first seconds, with
+        the fields the cards show) before the rest is simulated."""
+        ids = ["c" + secrets.token_hex(5) for _ in proposals]
+        omegas = [o for o, _ in proposals]
+
+        def preview(poses: list[dict]) -> None:
+            emit({"event": "preview", "kind": "round", **head, "seconds": self.settings.seconds,
+                  "preview_seconds": min(PREVIEW_SECONDS, self.settings.seconds),
+                  "candidates": [{**candidate_fields(cid, i, omega, why, last=last), "poses": p}
+                                 for i, (cid, (omega, why), p) in
+                                 enumerate(zip(ids, proposals, poses))]})
+            if self.settings.seconds > PREVIEW_SECONDS:
+                emit(_progress("finishing", f"simulating the rest of the {self.settings.seconds:g} s"))
+
+        self._wait_note(emit)
+        emit(_progress("simulating", f"simulating {len(omegas)} candidates"))
+        stored = self.pipeline.simulate(omegas, on_preview=None if emit is _quiet else preview)
+        return [NewCandidate(cid, omega.to_list(), why, s.hash, s.summary)
+                for cid, (omega, why), s in zip(ids, proposals, stored)]
+
+    def _wait_note(self, emit: Emit) -> None:
+        if self.pipeline.busy():
+            emit(_progress("waiting", "waiting for the simulator: another request is running"))
+
+    def last_result_omega(self, session_id: str, round_: int) -> Omega | None:
+        """The deployed result a refine round `round_` was built around (round_ - 1's)."""
+        if round_ <= 1:
+            return None
+        ranking = self.store.latest_ranking(session_id, round_ - 1)
+        result = self.store.result_for(ranking["id"]) if ranking else None
+        return None if result is None else Omega.from_sequence(json.loads(result["omega_deployed"]))
+
+    def _round_head(self, session, round_: int, source: str) -> dict:
+        last = self.last_result_omega(session["id"], round_) if source == "refine" else None
+        return {"session_id": session["id"], "round": round_, "description": session["description"],
+                "n": session["n"], "source": source,
+                "relative_to": None if last is None else relative_json(round_ - 1, last)}
 
     def round_json(self, session_id: str, round_: int) -> dict:
         session = self.store.session(session_id)
-        return {"session_id": session_id, "round": round_, "description": session["description"],
-                "n": session["n"],
-                "candidates": [candidate_json(r, is_study(session))
-                               for r in self.store.candidates(session_id, round_)]}
+        source = next(r["source"] for r in self.store.rounds(session_id) if r["round"] == round_)
+        head = self._round_head(session, round_, source)
+        last = None if head["relative_to"] is None else Omega.from_sequence(head["relative_to"]["omega"])
+        return {**head, "candidates": [candidate_json(r, is_study(session), last)
+                                       for r in self.store.candidates(session_id, round_)]}
 
     def require_session(self, session_id: str, study: bool = False):
         """The session; a user-study set only when `study` (the study's own routes, which
@@ -218,9 +335,13 @@ class App:
             rankings = self.store.rankings(session_id, r["round"])
             latest = rankings[-1] if rankings else None
             result = self.store.result_for(latest["id"]) if latest else None
+            head = self._round_head(session, r["round"], r["source"])
+            last = (None if head["relative_to"] is None
+                    else Omega.from_sequence(head["relative_to"]["omega"]))
             rounds.append({
                 "round": r["round"], "source": r["source"], "created": r["created"],
-                "candidates": [candidate_json(c, blind) for c in
+                "relative_to": head["relative_to"],
+                "candidates": [candidate_json(c, blind, last) for c in
                                self.store.candidates(session_id, r["round"])],
                 "ranking": json.loads(latest["ranking"]) if latest else None,
                 "rankings": [{"order": json.loads(k["ranking"]), "created": k["created"]}
@@ -237,7 +358,8 @@ class App:
                 "result": result_json(latest_result) if latest_result else None}
 
     # ranking -> result ------------------------------------------------------------------------
-    def submit_ranking(self, session_id: str, order: list[list[str]], study: bool = False) -> dict:
+    def submit_ranking(self, session_id: str, order: list[list[str]], study: bool = False,
+                       emit: Emit = _quiet) -> dict:
         self.require_session(session_id, study)
         round_ = self.store.latest_round(session_id)
         cands = self.store.candidates(session_id, round_)
@@ -248,18 +370,37 @@ class App:
         # it and fits it on its next start (recover).
         ranking_id = self.store.add_ranking(session_id, round_, ranking)
         try:
-            row = self._fit(session_id, round_, ranking_id, cands, groups)
+            row = self._fit(session_id, round_, ranking_id, cands, groups, emit)
         except GaitprefError:  # the ranking itself cannot be learned from: take it back
             self.store.drop_ranking(ranking_id)
             raise
         return {"session_id": session_id, **result_json(row)}
 
-    def _fit(self, session_id: str, round_: int, ranking_id: int, cands, groups):
+    def _fit(self, session_id: str, round_: int, ranking_id: int, cands, groups,
+             emit: Emit = _quiet):
+        self._wait_note(emit)
+        emit(_progress("learning", "learning from your ranking"))
         learned = self.pipeline.learn([c["rollout"] for c in cands], groups)
-        stored = self.pipeline.simulate([learned.deployed])[0]
+        emit({"event": "learned", "session_id": session_id,
+              **result_fields(round_, learned.omega, learned.deployed, learned.uncertainty,
+                              _finite(learned.loss), learned.accuracy,
+                              learned.gait_probabilities)})
+        emit(_progress("simulating", "simulating the learned behaviour"))
+
+        def preview(poses: list[dict]) -> None:
+            emit({"event": "preview", "kind": "result", "session_id": session_id, "round": round_,
+                  "seconds": self.settings.seconds,
+                  "preview_seconds": min(PREVIEW_SECONDS, self.settings.seconds),
+                  "poses": poses[0]})
+            if self.settings.seconds > PREVIEW_SECONDS:
+                emit(_progress("finishing", f"simulating the rest of the {self.settings.seconds:g} s"))
+
+        stored = self.pipeline.simulate([learned.deployed],
+                                        on_preview=None if emit is _quiet else preview)[0]
         self.store.add_result(ranking_id, session_id, round_, NewResult(
             learned.omega.to_list(), learned.deployed.to_list(), learned.uncertainty,
-            _finite(learned.loss), learned.accuracy, stored.hash, stored.summary))
+            _finite(learned.loss), learned.accuracy, stored.hash, stored.summary,
+            learned.gait_probabilities))
         return self.store.result_for(ranking_id)
 
     def _fit_stored(self, ranking) -> object:
@@ -287,18 +428,24 @@ class App:
             return None
         return self.store.result_for(ranking["id"]) or self._fit_stored(ranking)
 
-    def refine(self, session_id: str) -> dict:
+    def refine(self, session_id: str, emit: Emit = _quiet) -> dict:
         session = self.require_session(session_id)
         round_ = self.store.latest_round(session_id)
         result = self._result(session_id, round_)
         if result is None:
             raise ApiError(409, f"round {round_} has no ranking yet; rank its candidates first")
+        probs = result["gait_probabilities"]
         learned = Learned(Omega.from_sequence(json.loads(result["omega"])),
                           Omega.from_sequence(json.loads(result["omega_deployed"])),
-                          json.loads(result["uncertainty"]), result["loss"], result["accuracy"], 0.0)
+                          json.loads(result["uncertainty"]), result["loss"], result["accuracy"], 0.0,
+                          None if probs is None else json.loads(probs))
         seed = int(session_id[:8], 16) + round_ if _is_hex(session_id[:8]) else round_
         self.check_room()
-        candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed))
+        head = {"session_id": session_id, "round": round_ + 1, "description": session["description"],
+                "n": session["n"], "source": "refine",
+                "relative_to": relative_json(round_, learned.deployed)}
+        candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed),
+                                               emit, head, last=learned.deployed)
         try:
             self.store.add_round(session_id, round_ + 1, "refine", candidates)
         except StoreConflict:
@@ -313,14 +460,51 @@ class App:
         if result is None:
             raise ApiError(409, "this session has nothing learned yet; rank and learn first")
         behaviour_id = "b" + secrets.token_hex(5)
-        self.store.add_behaviour(behaviour_id, name, session_id, result["id"])
+        with _name_conflict():
+            self.store.add_behaviour(behaviour_id, name, session_id, result["id"])
         return behaviour_json(self.store.behaviour(behaviour_id))
 
     def behaviour(self, behaviour_id: str) -> dict:
+        return behaviour_json(self._behaviour_row(behaviour_id))
+
+    def _behaviour_row(self, behaviour_id: str):
         row = self.store.behaviour(behaviour_id)
         if row is None:
             raise ApiError(404, f"no behaviour {behaviour_id!r}")
-        return behaviour_json(row)
+        return row
+
+    def _owned(self, behaviour_id: str, session_id: str):
+        """The behaviour, if `session_id` is the key of the session it was saved from."""
+        row = self._behaviour_row(behaviour_id)
+        if not secrets.compare_digest(row["session_id"].encode(), session_id.encode()):
+            raise ApiError(403, "only the session this behaviour was saved from may change it; "
+                                "session_id is not that session")
+        return row
+
+    def rename_behaviour(self, behaviour_id: str, name: str, session_id: str) -> dict:
+        self._owned(behaviour_id, session_id)
+        with _name_conflict():
+            self.store.rename_behaviour(behaviour_id, name)
+        return behaviour_json(self.store.behaviour(behaviour_id))
+
+    def delete_behaviour(self, behaviour_id: str, session_id: str) -> dict:
+        row = self._owned(behaviour_id, session_id)
+        self.store.delete_behaviour(behaviour_id)
+        return {"id": behaviour_id, "name": row["name"], "deleted": True}
+
+
+def _progress(stage: str, text: str) -> dict:
+    return {"event": "progress", "stage": stage, "text": text}
+
+
+@contextmanager
+def _name_conflict() -> Iterator[None]:
+    try:
+        yield
+    except NameTaken as exc:
+        raise ApiError(409, f"a behaviour named {exc.name!r} is in the library already; choose "
+                            f"another name (e.g. {exc.suggestion!r}) or rename the saved one",
+                       extra={"suggestion": exc.suggestion}) from None
 
 
 def _finite(x: float) -> float:
@@ -331,10 +515,27 @@ def _is_hex(text: str) -> bool:
     return bool(text) and all(c in "0123456789abcdef" for c in text)
 
 
-def error_response(status: int, message: str, headers: dict | None = None) -> JSONResponse:
+def error_response(status: int, message: str, headers: dict | None = None,
+                   extra: dict | None = None) -> JSONResponse:
     # A message may quote input; a lone surrogate in it must not turn the 4xx into a 500.
     message = message.encode("utf-8", "backslashreplace").decode("utf-8")
-    return JSONResponse({"error": message}, status_code=status, headers=headers)
+    return JSONResponse({"error": message, **(extra or {})}, status_code=status, headers=headers)
+
+
+def error_of(exc: Exception) -> tuple[int, str, dict | None]:
+    """(status, one-line message, headers) for an error raised by a handler's work."""
+    from gaitpref.language.errors import LLMError
+
+    if isinstance(exc, ApiError):
+        return exc.status, exc.message, exc.headers
+    if isinstance(exc, LLMError):  # the language model failed, not the request
+        log.warning("language backend failed: %s", exc)
+        return 502, (f"the language backend failed: {llm_failure(exc)}; the server's log has "
+                     "the details"), None
+    if isinstance(exc, GaitprefError):
+        return 400, str(exc), None
+    log.error("internal error", exc_info=exc)
+    return 500, f"internal error: {type(exc).__name__}", None
 
 
 def llm_failure(exc: Exception) -> str:
@@ -385,7 +586,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError):
-        return error_response(exc.status, exc.message, exc.headers)
+        return error_response(exc.status, exc.message, exc.headers, exc.extra)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
@@ -408,13 +609,8 @@ def create_app(settings: Settings) -> FastAPI:
 
     @app.exception_handler(GaitprefError)
     async def _gaitpref(request: Request, exc: GaitprefError):
-        from gaitpref.language.errors import LLMError
-
-        if isinstance(exc, LLMError):  # the language model failed, not the request
-            log.warning("language backend failed on %s: %s", request.url.path, exc)
-            return error_response(502, f"the language backend failed: {llm_failure(exc)}; the "
-                                       "server's log has the details")
-        return error_response(400, str(exc))
+        status, message, _ = error_of(exc)
+        return error_response(status, message)
 
     @app.exception_handler(Exception)
     async def _internal(request: Request, exc: Exception):
@@ -442,23 +638,28 @@ def create_app(settings: Settings) -> FastAPI:
         return Response(state.model_json(), media_type="application/json",
                         headers={"Cache-Control": "public, max-age=3600"})
 
+    async def compute(request: Request, fn: Callable[..., dict], *args, status: int = 200):
+        """fn's answer as one JSON object, or streamed as NDJSON if the client asks."""
+        if NDJSON in request.headers.get("accept", ""):
+            return await state.queue.stream(fn, *args, status=status)
+        return JSONResponse(await state.queue.run(fn, *args), status_code=status)
+
     @app.post("/api/sessions", status_code=201)
-    async def create_session(body: SessionRequest):
-        out = await state.queue.run(state.create_session, body.description, body.n or DEFAULT_N,
-                                    body.backend or settings.backend)
-        return JSONResponse(out, status_code=201)
+    async def create_session(request: Request, body: SessionRequest):
+        return await compute(request, state.create_session, body.description,
+                             body.n or DEFAULT_N, body.backend or settings.backend, status=201)
 
     @app.get("/api/sessions/{session_id}")
     async def get_session(session_id: str):
         return await run_in_threadpool(state.history, session_id)
 
     @app.post("/api/sessions/{session_id}/ranking")
-    async def ranking(session_id: str, body: RankingRequest):
-        return await state.queue.run(state.submit_ranking, session_id, body.order)
+    async def ranking(request: Request, session_id: str, body: RankingRequest):
+        return await compute(request, state.submit_ranking, session_id, body.order)
 
     @app.post("/api/sessions/{session_id}/refine")
-    async def refine(session_id: str, body: EmptyRequest):
-        return await state.queue.run(state.refine, session_id)
+    async def refine(request: Request, session_id: str, body: EmptyRequest):
+        return await compute(request, state.refine, session_id)
 
     @app.get("/api/behaviours")
     async def behaviours():
@@ -474,6 +675,17 @@ def create_app(settings: Settings) -> FastAPI:
     async def get_behaviour(behaviour_id: str):
         return await run_in_threadpool(state.behaviour, behaviour_id)
 
+    @app.patch("/api/behaviours/{behaviour_id}")
+    async def rename_behaviour(behaviour_id: str, body: RenameRequest):
+        return await run_in_threadpool(state.rename_behaviour, behaviour_id, body.name,
+                                       body.session_id)
+
+    # DELETE is never a CORS "simple" request (a cross-site page needs a preflight, which this
+    # server does not answer), so the guard's JSON rule for POST bodies is not needed here.
+    @app.delete("/api/behaviours/{behaviour_id}")
+    async def delete_behaviour(behaviour_id: str, body: DeleteRequest):
+        return await run_in_threadpool(state.delete_behaviour, behaviour_id, body.session_id)
+
     @app.get("/api/behaviours/{behaviour_id}/export")
     async def export_behaviour(behaviour_id: str):
         b = await run_in_threadpool(state.behaviour, behaviour_id)
@@ -482,7 +694,8 @@ def create_app(settings: Settings) -> FastAPI:
                "omega_words": b["omega_words"], "components": list(COMPONENTS),
                "uncertainty": b["uncertainty"], "summary": b["summary"], "policy": settings.policy,
                "round": b["round"], "created": b["created"],
-               "rollout": b["rollout"]}
+               "rollout": b["rollout"],
+               "robot": robot_command_json(Omega.from_sequence(b["omega_deployed"]))}
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in b["name"])[:60] or "behaviour"
         return Response(json.dumps(doc, indent=2) + "\n", media_type="application/json",
                         headers={"Content-Disposition": f'attachment; filename="{safe}.json"'})

@@ -69,7 +69,8 @@ CREATE TABLE IF NOT EXISTS results (
     accuracy REAL,
     rollout TEXT NOT NULL,
     summary TEXT NOT NULL,
-    created REAL NOT NULL
+    created REAL NOT NULL,
+    gait_probabilities TEXT            -- JSON {trot, pace, bound}, where the learner gives them
 );
 CREATE TABLE IF NOT EXISTS behaviours (
     id TEXT PRIMARY KEY,
@@ -97,17 +98,33 @@ CREATE TABLE IF NOT EXISTS renders (  -- background MP4s still to make; survives
     rollout TEXT PRIMARY KEY,
     queued REAL NOT NULL
 );
+CREATE INDEX IF NOT EXISTS behaviours_name ON behaviours(name COLLATE NOCASE);
 CREATE INDEX IF NOT EXISTS candidates_round ON candidates(session_id, round);
 CREATE INDEX IF NOT EXISTS rankings_round ON rankings(session_id, round);
 """
 
+MAX_NAME = 100  # characters in a behaviour's name (the API checks it; suggestions keep to it)
+
+# Columns added after a database's tables may have been made: (table, column, declaration).
+MIGRATIONS = (("results", "gait_probabilities", "TEXT"),)
+
 _BEHAVIOUR = ("SELECT b.id, b.name, b.session_id, b.created, r.round, r.omega, r.omega_deployed, "
-              "r.uncertainty, r.rollout, r.summary, s.description FROM behaviours b "
+              "r.uncertainty, r.gait_probabilities, r.rollout, r.summary, s.description "
+              "FROM behaviours b "
               "JOIN results r ON r.id = b.result_id JOIN sessions s ON s.id = b.session_id ")
 
 
 class StoreConflict(Exception):
     """A write lost a race with another request (e.g. two refines of one round)."""
+
+
+class NameTaken(StoreConflict):
+    """A behaviour of that name (ignoring case and surrounding space) is in the library."""
+
+    def __init__(self, name: str, suggestion: str) -> None:
+        super().__init__(f"a behaviour named {name!r} is in the library already")
+        self.name = name
+        self.suggestion = suggestion
 
 
 @dataclass(frozen=True)
@@ -128,6 +145,7 @@ class NewResult:
     accuracy: float | None
     rollout: str
     summary: dict
+    gait_probabilities: dict | None = None
 
 
 SQLITE_HEADER = b"SQLite format 3\x00"  # the first 16 bytes of every database file
@@ -165,7 +183,13 @@ class Store:
         prepare_database(self.path)
         self._local = threading.local()
         try:
-            self._conn().executescript(SCHEMA)  # idempotent; executescript commits by itself
+            conn = self._conn()
+            # an older database: its tables lack the newer columns the index and queries name
+            for table, column, decl in MIGRATIONS:
+                cols = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
+                if cols and column not in cols:
+                    conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {decl}")
+            conn.executescript(SCHEMA)  # idempotent; executescript commits by itself
         except sqlite3.DatabaseError as exc:  # e.g. a damaged file with a good header
             raise ConfigError(f"cannot use the database {self.path}: {exc}") from None
 
@@ -252,11 +276,13 @@ class Store:
     def add_result(self, ranking_id: int, session_id: str, round_: int, result: NewResult) -> None:
         with self._tx() as db:
             db.execute("INSERT OR IGNORE INTO results (ranking_id, session_id, round, omega, "
-                       "omega_deployed, uncertainty, loss, accuracy, rollout, summary, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                       "omega_deployed, uncertainty, loss, accuracy, rollout, summary, created, "
+                       "gait_probabilities) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                        (ranking_id, session_id, round_, dumps(result.omega),
                         dumps(result.omega_deployed), dumps(result.uncertainty), result.loss,
-                        result.accuracy, result.rollout, dumps(result.summary), now()))
+                        result.accuracy, result.rollout, dumps(result.summary), now(),
+                        None if result.gait_probabilities is None
+                        else dumps(result.gait_probabilities)))
 
     def rankings(self, session_id: str, round_: int) -> list[sqlite3.Row]:
         return self._all("SELECT * FROM rankings WHERE session_id = ? AND round = ? ORDER BY id",
@@ -282,9 +308,21 @@ class Store:
 
     # behaviours -------------------------------------------------------------------------------
     def add_behaviour(self, behaviour_id: str, name: str, session_id: str, result_id: int) -> None:
+        """NameTaken if the library has that name already (names are unique, ignoring case)."""
         with self._tx() as db:
+            _check_name_free(db, name)
             db.execute("INSERT INTO behaviours (id, name, session_id, result_id, created) "
                        "VALUES (?, ?, ?, ?, ?)", (behaviour_id, name, session_id, result_id, now()))
+
+    def rename_behaviour(self, behaviour_id: str, name: str) -> None:
+        with self._tx() as db:
+            _check_name_free(db, name, behaviour_id)
+            db.execute("UPDATE behaviours SET name = ? WHERE id = ?", (name, behaviour_id))
+
+    def delete_behaviour(self, behaviour_id: str) -> bool:
+        """Take a behaviour out of the library (its session and result stay)."""
+        with self._tx() as db:
+            return db.execute("DELETE FROM behaviours WHERE id = ?", (behaviour_id,)).rowcount == 1
 
     def behaviours(self) -> list[sqlite3.Row]:
         return self._all(_BEHAVIOUR + "ORDER BY b.created DESC, b.rowid DESC")
@@ -344,6 +382,21 @@ class Store:
     def render_done(self, digest: str) -> None:
         with self._tx() as db:
             db.execute("DELETE FROM renders WHERE rollout = ?", (digest,))
+
+
+def _check_name_free(db: sqlite3.Connection, name: str, behaviour_id: str | None = None) -> None:
+    """NameTaken unless no other behaviour has `name` (case-insensitive); its suggestion is
+    the first free "name 2", "name 3", ..."""
+    def taken(candidate: str) -> bool:
+        return db.execute("SELECT 1 FROM behaviours WHERE name = ? COLLATE NOCASE AND id IS NOT ?",
+                          (candidate, behaviour_id)).fetchone() is not None
+
+    if not taken(name):
+        return
+    k = 2
+    while taken(suggestion := f"{name[:MAX_NAME - len(str(k)) - 1].rstrip()} {k}"):
+        k += 1
+    raise NameTaken(name, suggestion)
 
 
 def _insert_round(db: sqlite3.Connection, session_id: str, round_: int, source: str,

@@ -1,13 +1,34 @@
 """The JSON the API answers with: a candidate, a learned result, a saved behaviour, built from
-the store's rows. Playback URLs name a rollout by its content hash."""
+the store's rows (or, while a request still simulates, from the values themselves). Playback
+URLs name a rollout by its content hash.
+
+Two pieces of wording live here, so the page only lays them out:
+- a refine candidate's relation to the last result ("your last result", "a bit faster, head
+  lower", "pacing instead"), computed from the two omegas alone, whichever rule chose the
+  candidate;
+- how sure the learned result is, per quantity: certainty = 1 - 2u/span, clipped to [0, 1],
+  where u is the Laplace standard deviation of that component and span its range (u of half
+  the range says nothing: 0; u = 0: 1); >= 0.7 "sure", >= 0.4 "fairly sure", else "unsure".
+  The gait's certainty is its probability where the learner gives one (`gait_probabilities`),
+  else the margin between the two largest gait weights."""
 
 from __future__ import annotations
 
 import json
+import math
+from typing import Sequence
 
-from gaitpref.task.omega import COMPONENTS, Omega, describe
+from gaitpref.task.omega import COMPONENTS, GAITS, LOWER, UPPER, Omega, describe
 
 LABELS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
+GAIT_ING = {"trot": "trotting", "pace": "pacing", "bound": "bounding"}
+
+# relation thresholds: below these a difference is not worth a word
+SAME_SPEED, BIG_SPEED = 0.02, 0.08  # m/s: "a bit faster" from 0.02, "faster" from 0.08
+SAME_PITCH, BIG_PITCH = math.radians(2), math.radians(6)
+STANDING = 0.05  # m/s: describe() calls slower than this standing in place
+
+SURE, FAIRLY_SURE = 0.7, 0.4
 
 
 def rollout_urls(digest: str) -> dict:
@@ -21,24 +42,141 @@ def is_study(session) -> bool:
     return session["kind"].startswith("study")
 
 
-def candidate_json(row, blind: bool = False) -> dict:
+# how a candidate relates to the last result ------------------------------------------------------
+def relation_words(omega: Omega, last: Omega) -> str:
+    """How `omega` differs from `last` (both as deployed: the gait that runs), in words."""
+    omega, last = omega.deployed(), last.deployed()
+    parts = []
+    v, v0 = omega.velocity, last.velocity
+    moving, was_moving = abs(v) >= STANDING, abs(v0) >= STANDING
+    if moving and was_moving and (v > 0) != (v0 > 0):
+        parts.append("forward instead" if v > 0 else "backward instead")
+    elif not moving and was_moving:
+        parts.append("standing instead")
+    elif abs(abs(v) - abs(v0)) >= SAME_SPEED:
+        faster = abs(v) > abs(v0)
+        size = "a bit " if abs(abs(v) - abs(v0)) < BIG_SPEED else ""
+        parts.append(f"{size}{'faster' if faster else 'slower'}")
+    dp = omega.pitch - last.pitch
+    if abs(dp) >= SAME_PITCH:
+        size = "a bit " if abs(dp) < BIG_PITCH else ""
+        parts.append(f"head {size}{'higher' if dp > 0 else 'lower'}")
+    if omega.gait != last.gait:
+        parts.append(f"{GAIT_ING[omega.gait]} instead")
+    if parts:
+        return ", ".join(parts)
+    return "your last result" if omega == last else "almost your last result"
+
+
+# how sure the result is --------------------------------------------------------------------------
+def _level(certainty: float) -> str:
+    return "sure" if certainty >= SURE else ("fairly sure" if certainty >= FAIRLY_SURE else "unsure")
+
+
+def _certainty(u: float | None, component: str) -> float:
+    if u is None or not math.isfinite(u):
+        return 0.0
+    i = COMPONENTS.index(component)
+    return float(min(1.0, max(0.0, 1.0 - 2.0 * u / float(UPPER[i] - LOWER[i]))))
+
+
+def _article(gait: str) -> str:
+    return f"a {gait}"
+
+
+def confidence(omega: Omega, uncertainty: dict, gait_probabilities: dict | None) -> dict:
+    """{"items": [{name, value, certainty, level, spread, text}], "summary": one sentence}."""
+    deployed = omega.deployed()
+    items = []
+    v = deployed.velocity
+    u = uncertainty.get("velocity")
+    c = _certainty(u, "velocity")
+    direction = "forward" if v > 0 else "backward"
+    items.append({"name": "speed", "certainty": c, "level": _level(c),
+                  "value": "standing still" if abs(v) < STANDING else f"{abs(v):.2f} m/s {direction}",
+                  "spread": "the ranking says little about it" if u is None else f"± {u:.2f} m/s"})
+    p = deployed.pitch
+    u = uncertainty.get("pitch")
+    c = _certainty(u, "pitch")
+    deg = math.degrees(p)
+    items.append({"name": "head angle", "certainty": c, "level": _level(c),
+                  "value": "level" if abs(deg) < 1 else f"{abs(deg):.0f}° {'up' if p > 0 else 'down'}",
+                  "spread": "the ranking says little about it" if u is None
+                  else f"± {math.degrees(u):.0f}°"})
+    gait = deployed.gait
+    if gait_probabilities:
+        prob = float(gait_probabilities.get(gait, 0.0))
+        c = prob
+        spread = f"most likely {_article(gait)} ({round(100 * prob)} %)"
+    else:
+        weights = sorted(((float(w), g) for w, g in zip(omega.gait_weights, GAITS)), reverse=True)
+        c = max(0.0, min(1.0, weights[0][0] - weights[1][0]))
+        how = "clearly" if c >= SURE else ("fairly clearly" if c >= FAIRLY_SURE else "only slightly")
+        spread = f"the ranking favours it {how} over {_article(weights[1][1])}"
+        prob = None
+    items.append({"name": "gait", "certainty": c, "level": _level(c), "value": GAIT_ING[gait],
+                  "probability": prob, "spread": spread})
+    for item in items:
+        item["text"] = f"{item['level']} about the {item['name']}"
+    groups: dict[str, list[str]] = {}
+    for item in items:
+        groups.setdefault(item["level"], []).append(f"the {item['name']}")
+    said = [f"{level} about {_and(groups[level])}" for level in ("sure", "fairly sure", "unsure")
+            if level in groups]
+    summary = ", ".join(said) + "."
+    if gait_probabilities:
+        summary += f" Most likely {_article(gait)} ({round(100 * float(gait_probabilities[gait]))} %)."
+    return {"items": items, "summary": summary[0].upper() + summary[1:]}
+
+
+def _and(words: Sequence[str]) -> str:
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
+# the JSON ---------------------------------------------------------------------------------------
+def relative_json(round_: int, last: Omega) -> dict:
+    """What a refine round is built around: round `round_`'s result, as deployed."""
+    return {"round": round_, "omega": last.to_list(), "omega_words": describe(last)}
+
+
+def candidate_fields(cid: str, idx: int, omega: Omega, rationale: str, blind: bool = False,
+                     last: Omega | None = None) -> dict:
+    """A candidate's fields known before its rollout exists; `last`: the result a refine round
+    is built around."""
+    return {"id": cid, "label": LABELS[idx], "index": idx, "omega": omega.to_list(),
+            "omega_words": describe(omega), "rationale": "" if blind else rationale,
+            "relation": None if last is None else relation_words(omega, last)}
+
+
+def candidate_json(row, blind: bool = False, last: Omega | None = None) -> dict:
     """blind: a user-study set's candidate, without the rationale that names its source."""
     omega = Omega.from_sequence(json.loads(row["omega"]))
-    return {"id": row["id"], "label": LABELS[row["idx"]], "index": row["idx"],
-            "omega": omega.to_list(), "omega_words": describe(omega),
-            "rationale": "" if blind else row["rationale"], **rollout_urls(row["rollout"]),
-            "summary": json.loads(row["summary"])}
+    return {**candidate_fields(row["id"], row["idx"], omega, row["rationale"], blind, last),
+            **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"])}
+
+
+def result_fields(round_: int, omega: Omega, deployed: Omega, uncertainty: dict, loss: float,
+                  accuracy: float | None, gait_probabilities: dict | None) -> dict:
+    """A learned result's fields known before its rollout exists."""
+    from gaitpref.app.pipeline import robot_command_json
+
+    return {"round": round_, "omega": omega.to_list(), "omega_deployed": deployed.to_list(),
+            "omega_words": describe(deployed),
+            "gait_weights": dict(zip(COMPONENTS[2:], omega.to_list()[2:])),
+            "gait_probabilities": gait_probabilities,
+            "uncertainty": uncertainty, "confidence": confidence(omega, uncertainty,
+                                                                 gait_probabilities),
+            "loss": loss, "accuracy": accuracy, "robot": robot_command_json(deployed)}
 
 
 def result_json(row) -> dict:
-    omega = Omega.from_sequence(json.loads(row["omega"]))
-    deployed = Omega.from_sequence(json.loads(row["omega_deployed"]))
-    return {"round": row["round"], "omega": omega.to_list(), "omega_deployed": deployed.to_list(),
-            "omega_words": describe(deployed),
-            "gait_weights": dict(zip(COMPONENTS[2:], omega.to_list()[2:])),
-            "uncertainty": json.loads(row["uncertainty"]), "loss": row["loss"],
-            "accuracy": row["accuracy"], **rollout_urls(row["rollout"]),
-            "summary": json.loads(row["summary"]), "created": row["created"]}
+    probs = row["gait_probabilities"] if "gait_probabilities" in row.keys() else None
+    fields = result_fields(row["round"], Omega.from_sequence(json.loads(row["omega"])),
+                           Omega.from_sequence(json.loads(row["omega_deployed"])),
+                           json.loads(row["uncertainty"]), row["loss"], row["accuracy"],
+                           None if probs is None else json.loads(probs))
+    return {**fields, **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"]),
+            "created": row["created"]}
 
 
 def behaviour_json(row) -> dict:

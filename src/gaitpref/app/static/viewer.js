@@ -134,6 +134,7 @@ class GLStage {
 // A WebGL-free fallback: the same geoms projected with three's maths, painted back to front.
 class FlatStage {
   constructor(model) {
+    this.software = true;
     this.model = model;
     this.camera = new THREE.PerspectiveCamera(40, 1.5, 0.02, 30);
     this.camera.up.copy(UP);
@@ -245,21 +246,28 @@ function fitCanvas(canvas) {
   return r.width > 0 && r.height > 0;
 }
 
-// While the local server simulates, the page stops drawing: both share the same CPU.
-let paused = false;
-export function setPaused(on) { paused = !!on; }
+// Every view keeps playing while a request runs. The page once paused all drawing during
+// requests, to leave the CPU to a simulator on the same machine, and so froze every animation
+// for the whole wait. A view is drawn only when its 25 fps frame changes and only while it is
+// on screen; while the page waits for the server and WebGL runs in software (no GPU: the
+// drawing takes the simulator's CPU), each view is drawn at most every SLOW_MS instead.
+const SLOW_MS = 80;
+let waiting = false;
+export function setWaiting(on) { waiting = !!on; }
 
 function tick(now) {
   if (!views.size) { running = false; return; }
-  if (paused) { requestAnimationFrame(tick); return; }
   stagePromise.then(stage => {
+    const gap = waiting && stage.software ? SLOW_MS : 0;
     for (const view of views) {
       if (!view.canvas.isConnected) { views.delete(view); continue; }
       if (!view.poses || visible.get(view.canvas) === false || !fitCanvas(view.canvas)) continue;
       const n = view.poses.n_frames;
+      // a preview (the first seconds, the rest still being simulated) loops until the rest comes
       const frame = Math.max(0, Math.floor(((now - view.start) / 1000) * view.poses.fps)) % n;
       if (frame === view.frame && !view.dirty) continue;
-      view.frame = frame; view.dirty = false;
+      if (gap && !view.dirty && now - view.drawnAt < gap) continue;
+      view.frame = frame; view.dirty = false; view.drawnAt = now;
       try { stage.draw(view, frame); } catch (e) { console.error(e); }
       view.frames += 1;
       view.canvas.dataset.frame = String(frame);
@@ -270,17 +278,46 @@ function tick(now) {
   requestAnimationFrame(tick);
 }
 
-// Play the rollout at `posesUrl` in `canvas`, looping; returns a handle with stop().
-export async function play(canvas, posesUrl, { onFrame } = {}) {
-  for (const v of views) if (v.canvas === canvas) views.delete(v);
+function viewOf(canvas) {
+  for (const v of views) if (v.canvas === canvas) return v;
+  return null;
+}
+
+// Play a rollout in `canvas`, looping: `source` is its poses URL or the poses themselves (a
+// preview sent inline). Returns a handle with stop().
+export async function play(canvas, source, { onFrame, partial = false } = {}) {
+  const old = viewOf(canvas);
+  if (old) views.delete(old);
   const view = { canvas, ctx: canvas.getContext("2d"), poses: null, start: performance.now(), frame: -1,
-    frames: 0, dirty: true, onFrame, url: posesUrl };
+    frames: 0, dirty: true, drawnAt: 0, onFrame, url: typeof source === "string" ? source : null };
   views.add(view);
   if (observer) observer.observe(canvas);
   await getStage();
-  view.poses = await loadPoses(posesUrl);
+  const poses = typeof source === "string" ? await loadPoses(source) : source;
+  if (!views.has(view)) return { stop() {}, view };  // replaced while loading
+  view.poses = poses;
   view.start = performance.now();
-  canvas.dataset.rollout = posesUrl;
+  canvas.dataset.rollout = view.url || "preview";
+  canvas.dataset.partial = String(!!partial);
   if (!running) { running = true; requestAnimationFrame(tick); }
   return { stop: () => views.delete(view), view };
+}
+
+// The whole rollout of what `canvas` previews now: playback goes on from the frame on screen
+// (the preview is that rollout's beginning, so there is no seam).
+export async function continueWith(canvas, posesUrl) {
+  const poses = await loadPoses(posesUrl);
+  const view = viewOf(canvas);
+  if (!view || !view.poses) return play(canvas, posesUrl);
+  const frame = Math.max(0, view.frame);
+  view.poses = poses; view.url = posesUrl; view.dirty = true;
+  view.start = performance.now() - (frame / poses.fps) * 1000;
+  canvas.dataset.rollout = posesUrl;
+  canvas.dataset.partial = "false";
+  return { stop: () => views.delete(view), view };
+}
+
+export function stop(canvas) {
+  const view = viewOf(canvas);
+  if (view) views.delete(view);
 }
