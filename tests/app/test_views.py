@@ -1,0 +1,84 @@
+"""The words the page shows: a refine candidate's relation to the last result, and how sure
+the learned result is (gaitpref.app.views), plus the learner's gait probabilities as the app
+takes them (gaitpref.app.pipeline)."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from gaitpref.app.pipeline import gait_probabilities_of
+from gaitpref.app.views import confidence, relation_words
+from gaitpref.task.omega import Omega
+
+LAST = Omega.make(0.20, 0.10, "trot")
+
+
+@pytest.mark.parametrize("omega,words", [
+    (LAST, "your last result"),
+    (Omega.make(0.205, 0.10, "trot"), "almost your last result"),
+    (Omega.make(0.25, 0.10, "trot"), "a bit faster"),
+    (Omega.make(0.35, 0.10, "trot"), "faster"),
+    (Omega.make(0.15, 0.10, "trot"), "a bit slower"),
+    (Omega.make(0.20, 0.10 - math.radians(4), "trot"), "head a bit lower"),
+    (Omega.make(0.20, 0.10 + math.radians(10), "trot"), "head higher"),
+    (Omega.make(0.20, 0.10, "pace"), "pacing instead"),
+    (Omega.make(0.30, -0.05, "bound"), "faster, head lower, bounding instead"),
+    (Omega.make(-0.20, 0.10, "trot"), "backward instead"),
+    (Omega.make(0.0, 0.10, "trot"), "standing instead"),
+    # backward: faster means a larger speed backward
+    (Omega.make(-0.40, 0.10, "trot"), "backward instead"),
+])
+def test_relation_to_the_last_result(omega, words):
+    assert relation_words(omega, LAST) == words
+
+
+def test_relation_is_of_the_deployed_gait():
+    # a raw omega (weights, not one-hot) runs its largest gait: that is what is compared
+    raw_last = Omega(0.2, 0.1, 0.6, 0.4, 0.0)
+    assert relation_words(Omega.make(0.2, 0.1, "trot"), raw_last) == "your last result"
+    back = Omega.make(-0.2, 0.0, "trot")
+    assert relation_words(Omega.make(-0.35, 0.0, "trot"), back) == "faster"
+
+
+def test_confidence_grows_with_certainty_and_reads_right():
+    omega = Omega(0.29, 0.2, 0.8, 0.2, 0.0)
+    wide = confidence(omega, {"velocity": 0.48, "pitch": 0.03}, None)
+    speed, head, gait = wide["items"]
+    assert [i["name"] for i in wide["items"]] == ["speed", "head angle", "gait"]
+    # +-0.48 m/s spans nearly the whole range: unsure; +-2 degrees: sure
+    assert speed["level"] == "unsure" and speed["certainty"] < 0.1
+    assert head["level"] == "sure" and head["certainty"] > 0.85
+    assert wide["summary"].startswith("Sure about the head angle") and "unsure about the speed" in wide["summary"]
+    narrow = confidence(omega, {"velocity": 0.05, "pitch": 0.03}, None)
+    assert narrow["items"][0]["certainty"] > speed["certainty"]  # a smaller spread: a longer bar
+    # no gait probabilities: the weights' margin, said without a percentage
+    assert gait["probability"] is None and gait["certainty"] == pytest.approx(0.6)
+    assert "%" not in gait["spread"] and "over a pace" in gait["spread"]
+    # a flat fit says so and counts as unsure
+    flat = confidence(omega, {"velocity": None, "pitch": 0.03}, None)
+    assert flat["items"][0]["certainty"] == 0 and "says little" in flat["items"][0]["spread"]
+
+
+def test_confidence_with_gait_probabilities():
+    omega = Omega(0.29, 0.2, 0.8, 0.2, 0.0)
+    out = confidence(omega, {"velocity": 0.05, "pitch": 0.03}, {"trot": 0.8, "pace": 0.15, "bound": 0.05})
+    gait = out["items"][2]
+    assert gait["probability"] == 0.8 and gait["certainty"] == 0.8 and gait["level"] == "sure"
+    assert gait["spread"] == "most likely a trot (80 %)"
+    assert out["summary"].endswith("Most likely a trot (80 %).")
+
+
+@pytest.mark.parametrize("raw,expected", [
+    (None, None),
+    ({"trot": 0.7, "pace": 0.2, "bound": 0.1}, {"trot": 0.7, "pace": 0.2, "bound": 0.1}),
+    ((0.1, 0.6, 0.3), {"trot": 0.1, "pace": 0.6, "bound": 0.3}),  # GAITS order
+    ({"trot": 0.7}, None),  # incomplete
+    ((0.5, float("nan"), 0.5), None),
+    ("trot", None),
+])
+def test_gait_probabilities_from_a_learner_result(raw, expected):
+    assert gait_probabilities_of(SimpleNamespace(gait_probabilities=raw)) == expected
+    assert gait_probabilities_of(SimpleNamespace()) is None  # a learner without them
