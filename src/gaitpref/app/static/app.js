@@ -42,6 +42,20 @@ function ensureVisible(target) {
   if (r.top < 0 || r.bottom > window.innerHeight) target.scrollIntoView({ block: "nearest" });
 }
 
+// Scroll as little as needed to show the pressed control's note and as many of `boxes` (in
+// order) as fit on the screen with it; the note always.
+function keepInView(note, ...boxes) {
+  const margin = 8, rects = [note, ...boxes].filter(e => e && !e.hidden).map(e => e.getBoundingClientRect());
+  for (let k = rects.length; k >= 1; k--) {
+    const top = Math.min(...rects.slice(0, k).map(r => r.top)), bottom = Math.max(...rects.slice(0, k).map(r => r.bottom));
+    if (bottom - top > window.innerHeight - 2 * margin) continue;
+    if (top < margin) window.scrollBy(0, top - margin);
+    else if (bottom > window.innerHeight - margin) window.scrollBy(0, bottom - window.innerHeight + margin);
+    return;
+  }
+  ensureVisible(note);
+}
+
 function capital(s) { return s ? s[0].toUpperCase() + s.slice(1) : s; }
 
 // ---- progress: beside the pressed control and in the panel that will change ------------------
@@ -62,7 +76,7 @@ function say(noteSel, text) { // a lasting message in a control's note, no spinn
 function startProgress(noteSel, panelSel) {
   const note = $(noteSel), panel = panelSel ? $(panelSel) : null, parts = noteParts(note);
   const t0 = performance.now();
-  let text = "";
+  let text = "", finished = false;
   note.classList.add("busy");
   if (panel) panel.hidden = false;
   const paint = () => {
@@ -76,6 +90,8 @@ function startProgress(noteSel, panelSel) {
   return {
     set(t) { text = t; parts.words.textContent = `${capital(t)}…`; paint(); },
     done() {
+      if (finished) return;
+      finished = true;
       clearInterval(timer); note.classList.remove("busy");
       parts.words.textContent = ""; parts.elapsed.textContent = "";
       if (panel) panel.hidden = true;
@@ -494,7 +510,7 @@ async function propose(ev) {
     progress.set(`choosing ${n} candidates`);
     $("#rank").hidden = false;
     if (!hadRound) $("#cards").innerHTML = "";
-    ensureVisible($("#rank-progress"));
+    keepInView($("#propose-note"), $("#rank-progress"));
     let previewed = false;
     const clicked = performance.now();
     const data = await stream("/api/sessions", { description, n }, event => {
@@ -507,7 +523,7 @@ async function propose(ev) {
         hideResult(); renderRounds();
         showCandidates(event);
         $("#cards .card").focus({ preventScroll: true });
-        ensureVisible($("#rank-progress"));
+        keepInView($("#propose-note"), $("#rank-progress"), $("#cards .card canvas"));
       }
     });
     remember(data.session_id, description);
@@ -548,9 +564,8 @@ async function learn() {
       $("#learned").hidden = false;
       $("#learned-status").dataset.state = "loading"; $("#learned-status").textContent = "Learning from your ranking…";
     }
-    // the panel that will change, its player included, and the pressed button stay in sight
-    ensureVisible($("#learned .viewer-wrap"));
-    ensureVisible($("#learned-progress"));
+    // the pressed button, the panel that will change and its player stay in sight
+    keepInView($("#learn-note"), $("#learned-progress"), $("#learned .viewer-wrap"));
     const status = $("#learned-status");
     const r = await stream(`/api/sessions/${session}/ranking`, { order: groups() }, event => {
       if (gen !== state.gen) return;
@@ -562,7 +577,7 @@ async function learn() {
         status.textContent = `Playing the first ${event.preview_seconds} s of what it learned in round ${round}; simulating the rest`;
         $("#learned-h").focus({ preventScroll: true });
         document.body.dataset.learnedPlayingMs = String(Math.round(performance.now() - clicked));
-        ensureVisible($("#learned .viewer-wrap"));
+        keepInView($("#learn-note"), $("#learned-progress"), $("#learned .viewer-wrap"));
       }
     });
     if (gen !== state.gen) return;
@@ -580,6 +595,7 @@ async function refine() {
   const session = state.session;
   await busyDo({ note: "#refine-note", panel: "#rank-progress", error: "#learned-error" }, async (progress, gen) => {
     progress.set("simulating candidates around what it learned");
+    keepInView($("#refine-note"), $("#rank-progress"));
     const shown = event => {
       showCandidates(event);
       $("#rank").scrollIntoView({ block: "start" });
