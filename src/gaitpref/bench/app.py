@@ -1,9 +1,15 @@
 """`gaitpref bench app`: the app's latency as a person feels it, against the real server.
 
-Starts `gaitpref serve` (offline prior, controller, default 10 s rollouts) on a free loopback
-port with a fresh data directory, then per run: description -> every candidate's playback
-data fetched (`candidates_s`), and ranking -> the learned behaviour's playback data fetched
-(`learn_s`). Last line: `candidates_s=<median> learn_s=<median>` (targets 5 s and 2 s)."""
+Starts `gaitpref serve` (offline prior, the server's default policy, default 10 s rollouts) on
+a free loopback port with a fresh data directory, then per run, through the streamed API the
+page uses (Accept: application/x-ndjson):
+- candidates_playing_s: Show candidates -> every card's first pose frames delivered (the
+  "preview" event, received and parsed): when the cards start playing (target < 2.5 s);
+- candidates_s: -> the whole round answered and every candidate's full playback data fetched;
+- learned_playing_s: Learn -> the learned behaviour's first pose frames delivered (target < 1 s);
+- learn_s: -> the result answered and its full playback data fetched.
+Last line: the four medians, `candidates_playing_s=... learned_playing_s=... candidates_s=...
+learn_s=...`. Targets are for a quiet machine; load from other processes shows up in full."""
 
 from __future__ import annotations
 
@@ -38,7 +44,28 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.runs <= len(DESCRIPTIONS):
         parser.error(f"--runs must be in [1, {len(DESCRIPTIONS)}]")
 
+    import json
+
     import httpx
+
+    def streamed(c, path: str, body: dict) -> tuple[float, dict]:
+        """POST as the page does; (seconds to the first "preview" event, the final answer)."""
+        t0 = time.perf_counter()
+        first = None
+        with c.stream("POST", path, json=body, headers={"Accept": "application/x-ndjson"}) as r:
+            if r.status_code >= 400:
+                raise RuntimeError(f"{path}: HTTP {r.status_code}: {r.read()[:200]!r}")
+            for line in r.iter_lines():
+                if not line.strip():
+                    continue
+                event = json.loads(line)  # parsed, as the page parses it, before it is timed
+                if event["event"] == "preview" and first is None:
+                    first = time.perf_counter() - t0
+                elif event["event"] == "error":
+                    raise RuntimeError(f"{path}: {event['error']}")
+                elif event["event"] == "done":
+                    return (first if first is not None else time.perf_counter() - t0), event["body"]
+        raise RuntimeError(f"{path}: the stream ended without an answer")
 
     with tempfile.TemporaryDirectory(prefix="gaitpref-bench-app-") as tmp:
         port = _free_port()
@@ -65,12 +92,11 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"server ready in {time.perf_counter() - started:.1f} s "
                       f"(n={args.n}, {args.seconds:g} s rollouts, {os.cpu_count()} cpus)", flush=True)
                 c.get("/api/model")
-                cand_times, learn_times = [], []
+                figures: dict[str, list[float]] = {"candidates_playing_s": [], "learned_playing_s": [],
+                                                   "candidates_s": [], "learn_s": []}
                 for run, description in enumerate(DESCRIPTIONS[:args.runs]):
                     t0 = time.perf_counter()
-                    r = c.post("/api/sessions", json={"description": description, "n": args.n})
-                    r.raise_for_status()
-                    data = r.json()
+                    playing, data = streamed(c, "/api/sessions", {"description": description, "n": args.n})
                     for cand in data["candidates"]:
                         c.get(cand["video_url"]).raise_for_status()
                     t1 = time.perf_counter()
@@ -78,14 +104,17 @@ def main(argv: list[str] | None = None) -> int:
                     # last best, first worst, the middle ones tied
                     order = [[ids[-1]], ids[1:-1], [ids[0]]] if len(ids) > 2 else [[ids[1]], [ids[0]]]
                     t2 = time.perf_counter()
-                    r = c.post(f"/api/sessions/{data['session_id']}/ranking", json={"order": order})
-                    r.raise_for_status()
-                    c.get(r.json()["video_url"]).raise_for_status()
+                    learned_playing, result = streamed(c, f"/api/sessions/{data['session_id']}/ranking",
+                                                       {"order": order})
+                    c.get(result["video_url"]).raise_for_status()
                     t3 = time.perf_counter()
-                    cand_times.append(t1 - t0)
-                    learn_times.append(t3 - t2)
-                    print(f"run {run + 1} {description!r}: candidates {t1 - t0:.2f} s, "
-                          f"learn {t3 - t2:.2f} s", flush=True)
+                    figures["candidates_playing_s"].append(playing)
+                    figures["learned_playing_s"].append(learned_playing)
+                    figures["candidates_s"].append(t1 - t0)
+                    figures["learn_s"].append(t3 - t2)
+                    print(f"run {run + 1} {description!r}: candidates playing {playing:.2f} s, whole "
+                          f"{t1 - t0:.2f} s; learned playing {learned_playing:.2f} s, whole "
+                          f"{t3 - t2:.2f} s", flush=True)
         finally:
             proc.terminate()
             try:
@@ -93,5 +122,11 @@ def main(argv: list[str] | None = None) -> int:
             except subprocess.TimeoutExpired:
                 proc.kill()
             log.close()
-    print(f"candidates_s={statistics.median(cand_times):.3f} learn_s={statistics.median(learn_times):.3f}")
+    try:
+        load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    except OSError:
+        load = "unknown"
+    print(f"load average {load} ({os.cpu_count()} cpus); targets on a quiet machine: "
+          "candidates_playing_s < 2.5, learned_playing_s < 1")
+    print(" ".join(f"{k}={statistics.median(v):.3f}" for k, v in figures.items()))
     return 0
