@@ -214,18 +214,18 @@ def test_the_whole_loop(page, server, client):
     waits(page)
 
     # save, a duplicate name, save as new
-    page.fill("#save-name", "proud bounce")
+    page.fill("#save-name", "browser bounce")
     page.click("#save")
-    page.wait_for_selector("#behaviours li.item:has-text('proud bounce')", timeout=30_000)
-    assert "Saved “proud bounce”" in page.inner_text("#save-note")
-    page.fill("#save-name", "Proud Bounce")
+    page.wait_for_selector("#behaviours li.item:has-text('browser bounce')", timeout=30_000)
+    assert "Saved “browser bounce”" in page.inner_text("#save-note")
+    page.fill("#save-name", "Browser Bounce")
     page.click("#save")
     page.wait_for_selector("#save-as-new:not([hidden])", timeout=30_000)
     assert "already" in page.inner_text("#learned-error")
     page.click("#save-new")
-    page.wait_for_selector("#behaviours li.item:has-text('Proud Bounce 2')", timeout=30_000)
+    page.wait_for_selector("#behaviours li.item:has-text('Browser Bounce 2')", timeout=30_000)
     # rename and delete from the library
-    item = page.locator("#behaviours li.item:has-text('Proud Bounce 2')")
+    item = page.locator("#behaviours li.item:has-text('Browser Bounce 2')")
     item.get_by_role("button", name="Rename").click()
     page.fill("#behaviours form.rename input", "bouncy twin")
     page.click("#behaviours form.rename button[type=submit]")
@@ -234,7 +234,7 @@ def test_the_whole_loop(page, server, client):
     page.click("#behaviours .confirm button.danger")
     page.wait_for_function("!document.querySelector('#behaviours').textContent.includes('bouncy twin')", timeout=30_000)
     names = [b["name"] for b in client.get("/api/behaviours").json()["behaviours"]]
-    assert "proud bounce" in names and "bouncy twin" not in names
+    assert "browser bounce" in names and "bouncy twin" not in names
 
     # accessibility: axe-core finds nothing serious or critical (details open, library full)
     if not AXE.exists():
