@@ -23,8 +23,11 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, data_dir: Path, port: int | None = None, extra: list[str] | None = None):
+    def __init__(self, data_dir: Path, port: int | None = None, extra: list[str] | None = None,
+                 env: dict[str, str] | None = None, videos: bool = False):
         self.data_dir = Path(data_dir)
+        self.videos = videos
+        self.env = env or {}
         self.port = port or free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.extra = extra or []
@@ -35,11 +38,12 @@ class Server:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         env = dict(os.environ)
         env.setdefault("MUJOCO_GL", "egl")
+        env.update(self.env)
         self._log = open(self.log, "ab")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "gaitpref.cli.main", "serve", "--host", "127.0.0.1",
              "--port", str(self.port), "--data-dir", str(self.data_dir), "--seconds", SECONDS,
-             "--no-videos", *self.extra],
+             *([] if self.videos else ["--no-videos"]), *self.extra],
             stdout=self._log, stderr=subprocess.STDOUT, env=env)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

@@ -81,7 +81,7 @@ def test_whole_loop(client):
     _check_poses(client, learned["video_url"], model)
 
     # refine: a new round centred on what was learned
-    r = client.post(f"/api/sessions/{sid}/refine")
+    r = client.post(f"/api/sessions/{sid}/refine", json={})
     assert r.status_code == 200, r.text
     second = r.json()
     _check_round(second, 4, 2)
@@ -181,7 +181,8 @@ def test_malformed_bodies(client, raw, ctype):
 
 
 def test_oversized_body(client):
-    r = client.post("/api/sessions", content=b'{"description": "' + b"x" * 70000 + b'"}')
+    r = client.post("/api/sessions", content=b'{"description": "' + b"x" * 70000 + b'"}',
+                    headers={"content-type": "application/json"})
     assert r.status_code == 413 and "limit" in r.json()["error"]
 
 
@@ -193,9 +194,9 @@ def bad_orders(ids):
         ({"order": "a,b,c"}, "list"),
         ({"order": {"a": 1}}, "list"),
         ({"order": []}, "empty"),
-        ({"order": [[a], [], [b, c]]}, "empty group"),
+        ({"order": [[a], [], [b, c]]}, "order[1] is empty"),
         ({"order": [[a], 7, [b, c]]}, "must be a list"),
-        ({"order": [[0], [1], [2]]}, "strings"),
+        ({"order": [[0], [1], [2]]}, "must be a string"),
         ({"order": [[a], [b], [c], ["nope"]]}, "not a candidate"),
         ({"order": [[a], [b], [a], [c]]}, "more than once"),
         ({"order": [[a, a], [b], [c]]}, "more than once"),
@@ -229,7 +230,7 @@ def test_unknown_ids_and_state_errors(client, session_round):
     sid = session_round["session_id"]
     # refine or save before any ranking of the session: a conflict, not a crash
     fresh = client.post("/api/sessions", json={"description": "a bored dog", "n": 2}).json()
-    r = client.post(f"/api/sessions/{fresh['session_id']}/refine")
+    r = client.post(f"/api/sessions/{fresh['session_id']}/refine", json={})
     assert r.status_code == 409 and "rank" in r.json()["error"]
     r = client.post("/api/behaviours", json={"name": "x", "session_id": fresh["session_id"]})
     assert r.status_code == 409
@@ -268,3 +269,19 @@ def test_reranking_a_round_replaces_its_result(client):
     assert h["rounds"][0]["ranking"] == [[b], [a]]
     assert h["result"]["omega"] == pytest.approx(r2["omega"])
     assert r1["round"] == r2["round"] == 1
+
+
+def test_public_listings_give_out_no_session_ids(client):
+    """A session id is the key to change that session (rank, refine, save): the library,
+    which anyone who can reach the server may read, must not list it."""
+    data = client.post("/api/sessions", json={"description": "a cheeky dog", "n": 2}).json()
+    sid, (a, b) = data["session_id"], _ids(data)
+    assert len(sid) >= 32 and int(sid, 16) >= 0  # 128 random bits, not guessable
+    assert client.post(f"/api/sessions/{sid}/ranking", json={"order": [[a], [b]]}).status_code == 200
+    r = client.post("/api/behaviours", json={"name": "cheeky", "session_id": sid})
+    assert r.status_code == 201, r.text
+    bid = r.json()["id"]
+    for response in (r, client.get("/api/behaviours"), client.get(f"/api/behaviours/{bid}"),
+                     client.get(f"/api/behaviours/{bid}/export")):
+        assert response.status_code in (200, 201)
+        assert sid not in response.text and "session_id" not in response.text, response.text[:200]

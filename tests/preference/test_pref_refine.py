@@ -63,3 +63,12 @@ def test_belief_from_what_the_app_stores():
     assert belief.velocity_sd == 0.05 and belief.pitch_sd is None
     flat = Belief.from_stored(Omega(0.1, 0.0, 0.0, 0.0, 0.0), {"velocity": math.inf})
     assert flat.gait_probabilities == pytest.approx((1 / 3,) * 3) and flat.velocity_sd is None
+
+
+def test_belief_prefers_the_learners_gait_probabilities_where_stored():
+    raw = Omega(0.1, -0.05, 0.6, 0.3, 0.1)  # weights say trot; the stored P(gait) says pace
+    belief = Belief.from_stored(raw, {"velocity": 0.05, "pitch": 0.02},
+                                {"trot": 0.2, "pace": 0.7, "bound": 0.1})
+    assert belief.omega == Omega.make(0.1, -0.05, "pace")
+    assert belief.gait_probabilities == pytest.approx((0.2, 0.7, 0.1))
+    assert Belief.from_stored(raw, {}, None).omega.gait == "trot"

@@ -4,7 +4,13 @@ packages, so an API change there is fixed here.
 
 Rollouts are stored as files named by content hash under `<data_dir>/rollouts/<hash>/`:
 trajectory.npz (the full record), poses.json (browser playback), summary.json and, once
-rendered, video.mp4."""
+rendered, video.mp4. A caller that wants playback at once (`simulate(on_preview=...)`) first
+gets the poses of the rollouts' first PREVIEW_SECONDS, simulated on their own: the rollout is
+deterministic for a seed and a batch, so that preview is exactly the full rollout's beginning
+(checked in tests/app/test_stream.py) and the page plays on without a seam when the rest
+arrives. It costs PREVIEW_SECONDS more simulation (rollout_batch has no per-step hook). A rollout is written whole into `.tmp-<hash>-<pid>-<random>/` and renamed
+into place, so `<hash>/` either holds all three files or does not exist; a start sweeps the
+temp directories of dead processes (a SIGKILL mid-write) and stale render temps."""
 
 from __future__ import annotations
 
@@ -13,21 +19,23 @@ import json
 import logging
 import math
 import os
-import queue
+import secrets
+import shutil
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from gaitpref.app.poses import poses_from_qpos
-from gaitpref.task.omega import COMPONENTS, Omega
+from gaitpref.task.omega import COMPONENTS, GAITS, Omega
 
 log = logging.getLogger("gaitpref.app")
 
 ROLLOUT_SECONDS = 10.0
+PREVIEW_SECONDS = 2.0  # simulated first and sent at once: playback starts before the rest exists
 
 
 @dataclass(frozen=True)
@@ -46,12 +54,73 @@ class Learned:
     loss: float
     accuracy: float | None
     seconds: float
+    # P(gait) from the learner where it gives one ({trot, pace, bound} -> probability); None
+    # from a learner that does not
+    gait_probabilities: dict[str, float] | None = None
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+def gait_probabilities_of(result) -> dict[str, float] | None:
+    """The learner's gait probabilities in the app's form, if its result carries them (a
+    mapping by gait name or a sequence in GAITS order); None otherwise or if malformed."""
+    raw = getattr(result, "gait_probabilities", None)
+    if raw is None:
+        return None
+    try:
+        items = dict(raw) if hasattr(raw, "keys") else dict(zip(GAITS, list(np.asarray(raw, float))))
+        probs = {g: float(items[g]) for g in GAITS}
+    except (KeyError, TypeError, ValueError):
+        log.warning("the learner's gait_probabilities are not {trot, pace, bound}: %r", raw)
+        return None
+    if not all(math.isfinite(p) and 0 <= p <= 1 for p in probs.values()):
+        return None
+    return probs
+
+
+def robot_command_json(omega: Omega) -> dict:
+    """What to tell a real Pupper v3 to play `omega` (gaitpref.deploy.commands)."""
+    from gaitpref.deploy.commands import robot_command
+
+    return robot_command(omega).to_json()
+
+
+TMP_PREFIX = ".tmp-"
+STALE_RENDER_S = 600  # a render temp this old belongs to no live render (one takes seconds)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def sweep_rollouts(rollout_dir: Path) -> int:
+    """Remove what interrupted writes left: temp directories whose writer is dead, rollout
+    directories without their summary (written last by servers before the temp-and-rename
+    scheme), and old render temps. The number of entries removed."""
+    removed = 0
+    now_s = time.time()
+    for entry in os.scandir(rollout_dir):
+        path = Path(entry.path)
+        if entry.name.startswith(TMP_PREFIX):
+            parts = entry.name.split("-")
+            pid = int(parts[2]) if len(parts) > 3 and parts[2].isdigit() else None
+            if pid is None or pid == os.getpid() or not _pid_alive(pid):
+                shutil.rmtree(path, ignore_errors=True)
+                removed += 1
+        elif entry.is_dir() and _valid_hash(entry.name):
+            if not (path / "summary.json").exists():
+                shutil.rmtree(path, ignore_errors=True)
+                removed += 1
+                continue
+            for f in path.iterdir():
+                if "tmp" in f.name and now_s - f.stat().st_mtime > STALE_RENDER_S:
+                    f.unlink(missing_ok=True)
+                    removed += 1
+    return removed
 
 
 def content_hash(record: dict[str, np.ndarray]) -> str:
@@ -68,10 +137,15 @@ class Pipeline:
     """Holds what must stay loaded (the embedder, the generators, the policy) for a server."""
 
     def __init__(self, data_dir: Path, backend: str = "offline", policy: str = "controller",
-                 seconds: float = ROLLOUT_SECONDS, videos: bool = True) -> None:
+                 seconds: float = ROLLOUT_SECONDS, render_queue=None) -> None:
+        """render_queue: where background MP4 renders are queued (the app's Store); None
+        renders none in the background (they are still made on request)."""
         self.data_dir = Path(data_dir)
         self.rollout_dir = self.data_dir / "rollouts"
         self.rollout_dir.mkdir(parents=True, exist_ok=True)
+        swept = sweep_rollouts(self.rollout_dir)
+        if swept:
+            log.warning("removed %d unfinished rollout write(s) left by a stop", swept)
         self.default_backend = backend
         self.policy_name = policy
         self.seconds = float(seconds)
@@ -80,12 +154,21 @@ class Pipeline:
         self._compute = threading.Lock()  # one simulation / fit at a time: 2 cores, no thrash
         self._embedder = None
         self._policy = None
-        self.videos = VideoRenderer(self.rollout_dir) if videos else None
+        self.videos = None if render_queue is None else VideoRenderer(self.rollout_dir, render_queue)
 
     # set-up -------------------------------------------------------------------------------
     def warm_up(self) -> None:
         """Load the default generator (embedding model), the policy and MuJoCo once, so the
-        first request is as fast as the rest."""
+        first request is as fast as the rest.
+
+        One torch thread: the server's tensors are tiny (a batch of 1-9 policy steps, a fit
+        over a few rollouts), and a second intra-op thread only adds synchronisation. Measured
+        on the project's loaded 2-core machine: a 10 s rollout of the learned behaviour 0.77 s
+        with one thread vs 5.7 s with two, a fit 0.11 s vs 1.4 s, 4 candidates 1.0-2.0 s either
+        way (gaitpref learn does the same)."""
+        import torch
+
+        torch.set_num_threads(1)
         self.generator(self.default_backend)
         if self._embedder is not None:  # loads the sentence-embedding model now, not on request 1
             self._embedder.encode(["warm up"])
@@ -144,17 +227,30 @@ class Pipeline:
         study's lgpl-refine (`gaitpref.preference.refine.next_candidates`)."""
         from gaitpref.preference.refine import Belief, next_candidates
 
-        return next_candidates(Belief.from_stored(learned.omega, learned.uncertainty), n, seed)
+        return next_candidates(Belief.from_stored(learned.omega, learned.uncertainty,
+                                                  learned.gait_probabilities), n, seed)
 
     # rollouts -----------------------------------------------------------------------------
-    def simulate(self, omegas: Sequence[Omega], seed: int = 0) -> list[StoredRollout]:
-        from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
-        from gaitpref.sim.record import save_record
+    def busy(self) -> bool:
+        """Whether a simulation or fit is running now (a new one would wait for it)."""
+        return self._compute.locked()
 
+    def simulate(self, omegas: Sequence[Omega], seed: int = 0,
+                 on_preview: Callable[[list[dict]], None] | None = None) -> list[StoredRollout]:
+        """Simulate and store the rollouts of `omegas`. on_preview(poses), one playback dict
+        per omega, is called as soon as their first PREVIEW_SECONDS exist (with the whole
+        rollouts' poses when they are no longer than that)."""
+        from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
+
+        spec = RolloutSpec(seconds=self.seconds, seed=seed, policy=self.policy_name)
         with self._compute:
-            records = rollout_batch(list(omegas), RolloutSpec(seconds=self.seconds, seed=seed,
-                                                              policy=self.policy_name),
-                                    policy=self._get_policy())
+            if on_preview is not None and self.seconds > PREVIEW_SECONDS:
+                head = rollout_batch(list(omegas), replace(spec, seconds=PREVIEW_SECONDS),
+                                     policy=self._get_policy())
+                on_preview([playback(r) for r in head])
+            records = rollout_batch(list(omegas), spec, policy=self._get_policy())
+            if on_preview is not None and self.seconds <= PREVIEW_SECONDS:
+                on_preview([playback(r) for r in records])
             stored = []
             for omega, record in zip(omegas, records):
                 digest = content_hash(record)
@@ -163,18 +259,33 @@ class Pipeline:
                 if summary_path.exists():
                     summary = json.loads(summary_path.read_text())
                 else:
-                    directory.mkdir(parents=True, exist_ok=True)
-                    save_record(record, directory / "trajectory.npz")
-                    poses = poses_from_qpos(record["qpos"], float(record["dt"]),
-                                            contacts=record["contacts"])
-                    _atomic_write(directory / "poses.json", json.dumps(poses, separators=(",", ":")))
                     summary = summarize(record, omega)
-                    _atomic_write(summary_path, json.dumps(summary, indent=1))  # written last
+                    self._write_rollout(directory, record, summary)
                 stored.append(StoredRollout(digest, omega, summary, directory))
         if self.videos:
-            for s in stored:
-                self.videos.enqueue(s.hash)
+            self.videos.enqueue([s.hash for s in stored])
         return stored
+
+    def _write_rollout(self, directory: Path, record: dict, summary: dict) -> None:
+        """All of a rollout's files, written in a private temp directory renamed into place."""
+        from gaitpref.sim.record import save_record
+
+        name = f"{TMP_PREFIX}{directory.name}-{os.getpid()}-{secrets.token_hex(4)}"
+        tmp = self.rollout_dir / name
+        tmp.mkdir()
+        try:
+            save_record(record, tmp / "trajectory.npz")
+            (tmp / "poses.json").write_text(json.dumps(playback(record), separators=(",", ":")))
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=1))
+            try:
+                os.rename(tmp, directory)
+            except OSError:  # there already: the same content (a race) or an old half directory
+                if not (directory / "summary.json").exists():
+                    shutil.rmtree(directory)
+                    os.rename(tmp, directory)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
 
     def rollout_exists(self, digest: str) -> bool:
         return _valid_hash(digest) and (self.rollout_dir / digest / "summary.json").exists()
@@ -210,11 +321,16 @@ class Pipeline:
             unc[name] = float(u) if math.isfinite(u) else None
         return Learned(result.omega, result.deployed, unc, float(result.loss),
                        None if result.accuracy is None else float(result.accuracy),
-                       float(result.seconds))
+                       float(result.seconds), gait_probabilities_of(result))
 
     def close(self) -> None:
         if self.videos:
             self.videos.stop()
+
+
+def playback(record: dict) -> dict:
+    """A rollout's poses for the browser (see poses.poses_from_qpos)."""
+    return poses_from_qpos(record["qpos"], float(record["dt"]), contacts=record["contacts"])
 
 
 def _valid_hash(digest: str) -> bool:
@@ -238,11 +354,14 @@ def render_video_file(directory: Path) -> Path:
 
 class VideoRenderer:
     """Renders MP4s for export and the user study in a background thread at the lowest CPU
-    priority, so playback latency is unaffected."""
+    priority, so playback latency is unaffected. The queue is a table of the app's database
+    (Store.queue_renders), so a stop loses no pending render: the next start resumes them."""
 
-    def __init__(self, rollout_dir: Path) -> None:
+    def __init__(self, rollout_dir: Path, store) -> None:
         self.rollout_dir = rollout_dir
-        self._queue: queue.Queue[str | None] = queue.Queue()
+        self.store = store
+        self._wake = threading.Event()
+        self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
@@ -250,24 +369,30 @@ class VideoRenderer:
             self._thread = threading.Thread(target=self._run, name="gaitpref-video", daemon=True)
             self._thread.start()
 
-    def enqueue(self, digest: str) -> None:
-        self._queue.put(digest)
+    def enqueue(self, digests: Sequence[str]) -> None:
+        todo = [d for d in digests if not (self.rollout_dir / d / "video.mp4").exists()]
+        if todo:
+            self.store.queue_renders(todo)
+            self._wake.set()
 
     def stop(self) -> None:
-        if self._thread is not None:
-            self._queue.put(None)
+        self._stop.set()
+        self._wake.set()
 
     def _run(self) -> None:
         try:
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
         except (AttributeError, OSError):
             pass
-        while True:
-            digest = self._queue.get()
+        while not self._stop.is_set():
+            digest = self.store.next_render()
             if digest is None:
-                return
+                self._wake.wait(timeout=30)
+                self._wake.clear()
+                continue
             time.sleep(0.5)  # let the request that queued it finish first
             try:
                 render_video_file(self.rollout_dir / digest)
             except Exception as exc:  # video is optional; playback never depends on it
                 log.warning("video for %s not rendered: %s", digest, exc)
+            self.store.render_done(digest)

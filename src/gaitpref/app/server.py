@@ -1,61 +1,188 @@
 """The FastAPI app behind `gaitpref serve`: the JSON API, the static page, playback data.
 
-Handlers validate by hand so every bad input gets a 4xx with {"error": "<what is wrong>"};
-exception handlers turn anything else (framework validation, unknown routes) into the same
-shape, and never a 500 for bad input."""
+Bodies are pydantic models (gaitpref.app.requests): FastAPI validates them before a handler
+runs, and the exception handlers here turn every failure (validation, a rule of the round,
+an unknown route) into a 4xx with one line, {"error": "<what is wrong>"}; never a 500 for
+bad input. Handlers hold no SQL: every read and write is a Store method.
+
+Streaming: the requests that simulate (a new session, a ranking, a refine) answer with one
+JSON object as before, or, when the request says `Accept: application/x-ndjson`, with a
+stream of JSON lines as the work goes: {"event": "progress", "stage", "text"}, "learned"
+(the fitted result before its rollout), "preview" (the poses of the first PREVIEW_SECONDS,
+so the page plays them at once), then "done" ({"status", "body"}: the usual answer) or
+"error" ({"status", "error"}). Whatever fails before the first line (validation, a busy
+queue, the language model) is an ordinary error response."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import math
 import secrets
-from contextlib import asynccontextmanager
-from dataclasses import dataclass, field
+import shutil
+import threading
+import time
+from contextlib import asynccontextmanager, contextmanager
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Callable, Iterator, TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from gaitpref.app.pipeline import Learned, Pipeline
+from gaitpref.app.pipeline import PREVIEW_SECONDS, Learned, Pipeline, robot_command_json
 from gaitpref.app.poses import model_geoms
-from gaitpref.app.store import Store, dumps, now
+from gaitpref.app.requests import (N_MAX, N_MIN, BehaviourRequest, DeleteRequest, EmptyRequest,
+                                   RankingRequest, RenameRequest, SessionRequest,
+                                   validation_message)
+from gaitpref.app.store import NameTaken, NewCandidate, NewResult, Store, StoreConflict
+from gaitpref.app.views import (behaviour_json, candidate_fields, candidate_json, is_study,
+                                relative_json, result_fields, result_json)
 from gaitpref.errors import GaitprefError
-from gaitpref.task.omega import COMPONENTS, Omega, describe
+from gaitpref.language.base import MAX_DESCRIPTION
+from gaitpref.task.omega import COMPONENTS, Omega
 
 log = logging.getLogger("gaitpref.app")
 
-N_MIN, N_MAX = 2, 9
-MAX_DESCRIPTION = 500
-MAX_NAME = 100
-MAX_BODY = 64 * 1024
-BACKENDS = ("offline", "openai", "random")
-LABELS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
+T = TypeVar("T")
+
+DEFAULT_N = 4
+MAX_BODY = 64 * 1024  # bytes: the largest body any route needs is a ranking of 9 ids
+NDJSON = "application/x-ndjson"
+
+Emit = Callable[[dict], None]
+
+
+def _quiet(event: dict) -> None:
+    """emit for a caller that wants no stream (JSON answers, the study)."""
 
 
 class ApiError(Exception):
-    def __init__(self, status: int, message: str) -> None:
+    def __init__(self, status: int, message: str, headers: dict[str, str] | None = None,
+                 extra: dict | None = None) -> None:
         super().__init__(message)
         self.status = status
         self.message = message
+        self.headers = headers
+        self.extra = extra  # more fields of the error body (e.g. a suggested name)
 
 
-@dataclass
+class ComputeQueue:
+    """Admission to the compute path: requests that simulate or fit, which the pipeline's
+    compute lock runs one at a time. At most `limit` are admitted at once, so waiting compute
+    holds at most `limit` of the thread pool's threads (anyio's default is 40) and reads, which
+    never take the lock, always find one; health runs on the event loop itself. One more is
+    refused at once with 503 and a Retry-After of about one request's compute time."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.admitted = 0
+        self.mean_s = 5.0  # a first guess at one request's compute, replaced as they finish
+        self._lock = threading.Lock()
+        self._tasks: set[asyncio.Future] = set()
+
+    def retry_after(self) -> int:
+        return max(1, min(120, math.ceil(self.mean_s)))
+
+    def _enter(self) -> tuple[int, float]:
+        with self._lock:
+            if self.admitted >= self.limit:
+                raise ApiError(503, f"the server is busy: {self.admitted} requests are waiting "
+                                    "for the simulator; try again shortly",
+                               {"Retry-After": str(self.retry_after())})
+            self.admitted += 1
+            return self.admitted, time.monotonic()
+
+    def _leave(self, ticket: tuple[int, float]) -> None:
+        ahead, t0 = ticket
+        each = (time.monotonic() - t0) / ahead  # it waited for those ahead of it, then ran
+        with self._lock:
+            self.admitted -= 1
+            self.mean_s = 0.7 * self.mean_s + 0.3 * each
+
+    @contextmanager
+    def admit(self) -> Iterator[None]:
+        ticket = self._enter()
+        try:
+            yield
+        finally:
+            self._leave(ticket)
+
+    async def run(self, fn: Callable[..., T], *args) -> T:
+        """fn(*args) in the thread pool, admitted to the compute path."""
+        with self.admit():
+            return await run_in_threadpool(fn, *args)
+
+    async def stream(self, fn: Callable[..., dict], *args, status: int = 200) -> Response:
+        """fn(*args, emit=...) in the thread pool, admitted to the compute path, answered as
+        NDJSON: each emitted event as it happens, then "done" with fn's answer. The work runs
+        to its end even if the client leaves (its results are stored: a reload finds them)."""
+        ticket = self._enter()  # a 503 before anything is sent
+        loop = asyncio.get_running_loop()
+        events: asyncio.Queue = asyncio.Queue()
+
+        def put(item) -> None:
+            loop.call_soon_threadsafe(events.put_nowait, item)
+
+        def work() -> None:
+            try:
+                put(("done", fn(*args, emit=lambda event: put(("event", event)))))
+            except Exception as exc:  # noqa: BLE001 (sent to the client as an error event)
+                put(("error", exc))
+
+        async def run_work() -> None:
+            try:
+                await run_in_threadpool(work)
+            finally:
+                self._leave(ticket)
+
+        task = asyncio.ensure_future(run_work())
+        self._tasks.add(task)  # the loop keeps only weak references to tasks
+        task.add_done_callback(self._tasks.discard)
+        first = await events.get()
+        if first[0] == "error":  # nothing sent yet: an ordinary error response
+            raise first[1]
+
+        async def lines():
+            item = first
+            while True:
+                kind, value = item
+                if kind == "event":
+                    yield _line(value)
+                elif kind == "done":
+                    yield _line({"event": "done", "status": status, "body": value})
+                    return
+                else:
+                    code, message, _ = error_of(value)
+                    yield _line({"event": "error", "status": code, "error": message})
+                    return
+                item = await events.get()
+
+        return StreamingResponse(lines(), status_code=status, media_type=NDJSON,
+                                 headers={"Cache-Control": "no-store"})
+
+
+def _line(event: dict) -> bytes:
+    return json.dumps(event, separators=(",", ":")).encode() + b"\n"
+
+
+@dataclass(frozen=True)
 class Settings:
     data_dir: Path
     db_path: Path | None = None
     backend: str = "offline"
-    policy: str = "learned"  # the shipped PPO policy (`serve --policy controller` for the gait controller)
+    policy: str = "learned"  # the shipped PPO policy; "controller": the gait controller alone
     seconds: float = 10.0
     videos: bool = True
-    study: Path | None = None
-    extra: dict = field(default_factory=dict)
+    max_queue: int = 8  # requests admitted to the compute path at once (one computes)
+    max_sessions: int = 1000  # a session's rollouts take ~2.5 MB without video
+    min_free_mb: int = 500  # work that writes rollouts stops below this much free disk
 
     @property
     def db(self) -> Path:
@@ -66,121 +193,15 @@ def static_dir() -> Path:
     return Path(str(resources.files("gaitpref.app").joinpath("static")))
 
 
-# JSON views ----------------------------------------------------------------------------------
-def _loads(text: str | None):
-    return None if text is None else json.loads(text)
-
-
-def rollout_urls(digest: str) -> dict:
-    return {"video_url": f"/api/rollouts/{digest}/poses",
-            "poses_url": f"/api/rollouts/{digest}/poses",
-            "mp4_url": f"/api/rollouts/{digest}/video.mp4",
-            "rollout": digest}
-
-
-def candidate_json(row) -> dict:
-    omega = Omega.from_sequence(json.loads(row["omega"]))
-    return {"id": row["id"], "label": LABELS[row["idx"]], "index": row["idx"],
-            "omega": omega.to_list(), "omega_words": describe(omega),
-            "rationale": row["rationale"], **rollout_urls(row["rollout"]),
-            "summary": json.loads(row["summary"])}
-
-
-def result_json(row) -> dict:
-    omega = Omega.from_sequence(json.loads(row["omega"]))
-    deployed = Omega.from_sequence(json.loads(row["omega_deployed"]))
-    return {"round": row["round"], "omega": omega.to_list(), "omega_deployed": deployed.to_list(),
-            "omega_words": describe(deployed), "gait_weights": dict(zip(COMPONENTS[2:], omega.to_list()[2:])),
-            "uncertainty": json.loads(row["uncertainty"]), "loss": row["loss"],
-            "accuracy": row["accuracy"], **rollout_urls(row["rollout"]),
-            "summary": json.loads(row["summary"]), "created": row["created"]}
-
-
-def behaviour_json(row) -> dict:
-    deployed = Omega.from_sequence(json.loads(row["omega_deployed"]))
-    return {"id": row["id"], "name": row["name"], "session_id": row["session_id"],
-            "round": row["round"], "description": row["description"],
-            "omega": json.loads(row["omega"]), "omega_deployed": deployed.to_list(),
-            "omega_words": describe(deployed), "uncertainty": json.loads(row["uncertainty"]),
-            **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"]),
-            "export_url": f"/api/behaviours/{row['id']}/export", "created": row["created"]}
-
-
-# validation ------------------------------------------------------------------------------------
-async def json_body(request: Request) -> dict:
-    raw = await request.body()
-    if len(raw) > MAX_BODY:
-        raise ApiError(413, f"request body is {len(raw)} bytes; the limit is {MAX_BODY}")
-    if not raw.strip():
-        raise ApiError(400, "request body is empty; expected a JSON object")
-    try:
-        body = json.loads(raw)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ApiError(400, f"request body is not valid JSON: {exc}") from None
-    if not isinstance(body, dict):
-        raise ApiError(400, f"request body must be a JSON object, got {type(body).__name__}")
-    return body
-
-
-def check_text(value: Any, field: str, limit: int, empty_hint: str = "") -> str:
-    """A required string field, whitespace collapsed, non-empty and at most `limit` chars."""
-    if value is None:
-        raise ApiError(400, f"{field} is missing")
-    if not isinstance(value, str):
-        raise ApiError(400, f"{field} must be a string, got {type(value).__name__}")
-    text = " ".join(value.split())
-    if not text:
-        raise ApiError(400, f"{field} is empty{empty_hint}")
-    if len(text) > limit:
-        raise ApiError(400, f"{field} is {len(text)} characters; the limit is {limit}")
-    return text
-
-
-def check_description(value: Any) -> str:
-    return check_text(value, "description", MAX_DESCRIPTION, "; say what behaviour you want")
-
-
-def check_n(value: Any) -> int:
-    if value is None:
-        return 4
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ApiError(400, f"n must be an integer from {N_MIN} to {N_MAX}, got {value!r}")
-    if not N_MIN <= value <= N_MAX:
-        raise ApiError(400, f"n must be from {N_MIN} to {N_MAX}, got {value}")
-    return value
-
-
-def check_backend(value: Any, default: str) -> str:
-    if value is None:
-        return default
-    if not isinstance(value, str) or value not in BACKENDS:
-        raise ApiError(400, f"backend must be one of {', '.join(BACKENDS)}, got {value!r}")
-    return value
-
-
-def check_order(value: Any, ids: list[str]) -> list[list[int]]:
-    """{"order": [[ids best first; an inner list is a tie]]} -> groups of candidate indices."""
-    if value is None:
-        raise ApiError(400, "order is missing; expected [[candidate ids, best first]], "
-                            "an inner list being a tie")
-    if not isinstance(value, list):
-        raise ApiError(400, f"order must be a list of lists of candidate ids, got {type(value).__name__}")
-    if not value:
-        raise ApiError(400, "order is empty; rank every candidate")
+def check_order(order: list[list[str]], ids: list[str]) -> list[list[int]]:
+    """Groups of candidate ids (best first; a group is a tie) -> groups of candidate indices,
+    every candidate of the round ranked exactly once."""
     index = {cid: i for i, cid in enumerate(ids)}
     seen: set[str] = set()
     groups: list[list[int]] = []
-    for g, group in enumerate(value):
-        if isinstance(group, str):
-            group = [group]  # a bare id is a group of one
-        if not isinstance(group, list):
-            raise ApiError(400, f"order[{g}] must be a list of candidate ids, got {type(group).__name__}")
-        if not group:
-            raise ApiError(400, f"order[{g}] is an empty group")
+    for group in order:
         members = []
         for cid in group:
-            if not isinstance(cid, str):
-                raise ApiError(400, f"candidate ids are strings; order[{g}] has {cid!r}")
             if cid not in index:
                 raise ApiError(400, f"{cid!r} is not a candidate of this round "
                                     f"(its candidates are {', '.join(ids)})")
@@ -199,27 +220,16 @@ def check_order(value: Any, ids: list[str]) -> list[list[int]]:
     return groups
 
 
-def check_name(value: Any) -> str:
-    return check_text(value, "name", MAX_NAME)
-
-
-def check_id(value: Any, what: str) -> str:
-    if value is None:
-        raise ApiError(400, f"{what} is missing")
-    if not isinstance(value, str):
-        raise ApiError(400, f"{what} must be a string, got {type(value).__name__}")
-    return value
-
-
 # the app -----------------------------------------------------------------------------------------
 class App:
     """The handlers' state and logic, framework-free (sync: they run in the thread pool)."""
 
-    def __init__(self, settings: Settings, pipeline: Pipeline | None = None) -> None:
+    def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.store = Store(settings.db)
-        self.pipeline = pipeline or Pipeline(settings.data_dir, settings.backend, settings.policy,
-                                             settings.seconds, settings.videos)
+        self.queue = ComputeQueue(settings.max_queue)
+        self.pipeline = Pipeline(settings.data_dir, settings.backend, settings.policy,
+                                 settings.seconds, self.store if settings.videos else None)
         self._model_json: bytes | None = None
 
     def model_json(self) -> bytes:
@@ -227,49 +237,112 @@ class App:
             self._model_json = json.dumps(model_geoms(), separators=(",", ":")).encode()
         return self._model_json
 
+    # limits -----------------------------------------------------------------------------------
+    def check_room(self, new_sessions: int = 0) -> None:
+        """507 before any work when the sessions cap or the disk would be passed."""
+        if new_sessions:
+            held, cap = self.store.count_sessions(), self.settings.max_sessions
+            if held + new_sessions > cap:
+                raise ApiError(507, f"this server holds {held} sessions and takes at most {cap} "
+                                    "(serve --max-sessions); no new session can be started")
+        free_mb = shutil.disk_usage(self.settings.data_dir).free // (1 << 20)
+        if free_mb < self.settings.min_free_mb:
+            raise ApiError(507, f"the server's data disk has {free_mb} MB free and keeps at least "
+                                f"{self.settings.min_free_mb} MB (serve --min-free-mb); nothing "
+                                "new can be simulated")
+
     # sessions ---------------------------------------------------------------------------------
-    def create_session(self, description: str, n: int, backend: str, kind: str = "interactive") -> dict:
+    def create_session(self, description: str, n: int, backend: str, kind: str = "interactive",
+                       checked: bool = False, emit: Emit = _quiet) -> dict:
+        """checked: the caller made room already (a study trial starts two sessions)."""
+        if not checked:
+            self.check_room(new_sessions=1)
         proposals = self.pipeline.propose(description, n, seed=0, backend=backend)
-        stored = self.pipeline.simulate([o for o, _ in proposals])
-        session_id = secrets.token_hex(6)
-        with self.store.tx() as db:
-            db.execute("INSERT INTO sessions (id, description, n, backend, policy, kind, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?)",
-                       (session_id, description, n, backend, self.settings.policy, kind, now()))
-            self._insert_round(db, session_id, 1, "language", proposals, stored)
+        # The id is the session's only key (whoever has it may rank, refine and save): 128
+        # random bits, and never listed anywhere public.
+        session_id = secrets.token_hex(16)
+        head = {"session_id": session_id, "round": 1, "description": description, "n": n,
+                "source": "language", "relative_to": None}
+        candidates = self._simulate_candidates(proposals, emit, head)
+        self.store.create_session(session_id, description, n, backend, self.settings.policy, kind,
+                                  candidates)
         return self.round_json(session_id, 1)
 
-    def _insert_round(self, db, session_id, round_, source, proposals, stored) -> None:
-        db.execute("INSERT INTO rounds (session_id, round, source, created) VALUES (?, ?, ?, ?)",
-                   (session_id, round_, source, now()))
-        for idx, ((omega, why), s) in enumerate(zip(proposals, stored)):
-            db.execute("INSERT INTO candidates (id, session_id, round, idx, omega, rationale, "
-                       "rollout, summary) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                       ("c" + secrets.token_hex(5), session_id, round_, idx, dumps(omega.to_list()),
-                        why, s.hash, dumps(s.summary)))
+    def _simulate_candidates(self, proposals: list[tuple[Omega, str]], emit: Emit, head: dict,
+                             last: Omega | None = None) -> list[NewCandidate]:
+        """The candidates' rollouts; `emit` gets a "preview" of them (their first seconds, with
+        the fields the cards show) before the rest is simulated."""
+        ids = ["c" + secrets.token_hex(5) for _ in proposals]
+        omegas = [o for o, _ in proposals]
+
+        def preview(poses: list[dict]) -> None:
+            emit({"event": "preview", "kind": "round", **head, "seconds": self.settings.seconds,
+                  "preview_seconds": min(PREVIEW_SECONDS, self.settings.seconds),
+                  "candidates": [{**candidate_fields(cid, i, omega, why, last=last), "poses": p}
+                                 for i, (cid, (omega, why), p) in
+                                 enumerate(zip(ids, proposals, poses))]})
+            if self.settings.seconds > PREVIEW_SECONDS:
+                emit(_progress("finishing", f"simulating the rest of the {self.settings.seconds:g} s"))
+
+        self._wait_note(emit)
+        emit(_progress("simulating", f"simulating {len(omegas)} candidates"))
+        stored = self.pipeline.simulate(omegas, on_preview=None if emit is _quiet else preview)
+        return [NewCandidate(cid, omega.to_list(), why, s.hash, s.summary)
+                for cid, (omega, why), s in zip(ids, proposals, stored)]
+
+    def _wait_note(self, emit: Emit) -> None:
+        if self.pipeline.busy():
+            emit(_progress("waiting", "waiting for the simulator: another request is running"))
+
+    def last_result_omega(self, session_id: str, round_: int) -> Omega | None:
+        """The deployed result a refine round `round_` was built around (round_ - 1's)."""
+        if round_ <= 1:
+            return None
+        ranking = self.store.latest_ranking(session_id, round_ - 1)
+        result = self.store.result_for(ranking["id"]) if ranking else None
+        return None if result is None else Omega.from_sequence(json.loads(result["omega_deployed"]))
+
+    def _round_head(self, session, round_: int, source: str) -> dict:
+        last = self.last_result_omega(session["id"], round_) if source == "refine" else None
+        return {"session_id": session["id"], "round": round_, "description": session["description"],
+                "n": session["n"], "source": source,
+                "relative_to": None if last is None else relative_json(round_ - 1, last)}
 
     def round_json(self, session_id: str, round_: int) -> dict:
         session = self.store.session(session_id)
-        return {"session_id": session_id, "round": round_, "description": session["description"],
-                "n": session["n"],
-                "candidates": [candidate_json(r) for r in self.store.candidates(session_id, round_)]}
+        source = next(r["source"] for r in self.store.rounds(session_id) if r["round"] == round_)
+        head = self._round_head(session, round_, source)
+        last = None if head["relative_to"] is None else Omega.from_sequence(head["relative_to"]["omega"])
+        return {**head, "candidates": [candidate_json(r, is_study(session), last)
+                                       for r in self.store.candidates(session_id, round_)]}
 
-    def require_session(self, session_id: str):
+    def require_session(self, session_id: str, study: bool = False):
+        """The session; a user-study set only when `study` (the study's own routes, which
+        keep its trial's rules: ranked once the finals are shown, closed once rated)."""
         session = self.store.session(session_id)
         if session is None:
             raise ApiError(404, f"no session {session_id!r}")
+        if is_study(session) and not study:
+            raise ApiError(409, "this session is a set of a user-study trial; it is ranked on "
+                                "the study page and cannot be changed here")
         return session
 
     def history(self, session_id: str) -> dict:
-        session = self.require_session(session_id)
+        session = self.require_session(session_id, study=True)
+        blind = is_study(session)
         rounds = []
         for r in self.store.rounds(session_id):
             rankings = self.store.rankings(session_id, r["round"])
             latest = rankings[-1] if rankings else None
             result = self.store.result_for(latest["id"]) if latest else None
+            head = self._round_head(session, r["round"], r["source"])
+            last = (None if head["relative_to"] is None
+                    else Omega.from_sequence(head["relative_to"]["omega"]))
             rounds.append({
                 "round": r["round"], "source": r["source"], "created": r["created"],
-                "candidates": [candidate_json(c) for c in self.store.candidates(session_id, r["round"])],
+                "relative_to": head["relative_to"],
+                "candidates": [candidate_json(c, blind, last) for c in
+                               self.store.candidates(session_id, r["round"])],
                 "ranking": json.loads(latest["ranking"]) if latest else None,
                 "rankings": [{"order": json.loads(k["ranking"]), "created": k["created"]}
                              for k in rankings],
@@ -277,88 +350,161 @@ class App:
             })
         latest_result = self.store.latest_result(session_id)
         return {"session_id": session_id, "description": session["description"],
-                "n": session["n"], "backend": session["backend"], "policy": session["policy"],
-                "kind": session["kind"], "created": session["created"], "rounds": rounds,
+                "n": session["n"], "policy": session["policy"], "created": session["created"],
+                # a study set's method stays hidden from its participant
+                "backend": None if blind else session["backend"],
+                "kind": "study" if blind else session["kind"], "rounds": rounds,
                 "round": rounds[-1]["round"] if rounds else 0,
                 "result": result_json(latest_result) if latest_result else None}
 
-    def submit_ranking(self, session_id: str, order: Any) -> dict:
-        self.require_session(session_id)
+    # ranking -> result ------------------------------------------------------------------------
+    def submit_ranking(self, session_id: str, order: list[list[str]], study: bool = False,
+                       emit: Emit = _quiet) -> dict:
+        self.require_session(session_id, study)
         round_ = self.store.latest_round(session_id)
         cands = self.store.candidates(session_id, round_)
         groups = check_order(order, [c["id"] for c in cands])
+        self.check_room()
         ranking = [[cands[i]["id"] for i in g] for g in groups]
-        # The ranking is committed before the fit starts: a server killed while learning keeps
-        # it, and the result is recomputed from it (refine does so if it is missing).
-        with self.store.tx() as db:
-            cur = db.execute("INSERT INTO rankings (session_id, round, ranking, created) "
-                             "VALUES (?, ?, ?, ?)", (session_id, round_, dumps(ranking), now()))
-            ranking_id = int(cur.lastrowid)
-        return self._learn(session_id, round_, ranking_id, cands, groups)
-
-    def _learn(self, session_id: str, round_: int, ranking_id: int, cands, groups) -> dict:
-        learned = self.pipeline.learn([c["rollout"] for c in cands], groups)
-        stored = self.pipeline.simulate([learned.deployed])[0]
-        with self.store.tx() as db:
-            db.execute("INSERT INTO results (ranking_id, session_id, round, omega, omega_deployed, "
-                       "uncertainty, loss, accuracy, rollout, summary, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                       (ranking_id, session_id, round_, dumps(learned.omega.to_list()),
-                        dumps(learned.deployed.to_list()), dumps(learned.uncertainty),
-                        _finite(learned.loss), learned.accuracy, stored.hash, dumps(stored.summary),
-                        now()))
-        row = self.store.result_for(ranking_id)
+        # The ranking is committed before the fit starts: a server killed while fitting keeps
+        # it and fits it on its next start (recover).
+        ranking_id = self.store.add_ranking(session_id, round_, ranking)
+        try:
+            row = self._fit(session_id, round_, ranking_id, cands, groups, emit)
+        except GaitprefError:  # the ranking itself cannot be learned from: take it back
+            self.store.drop_ranking(ranking_id)
+            raise
         return {"session_id": session_id, **result_json(row)}
 
-    def _result_or_recover(self, session_id: str, round_: int):
+    def _fit(self, session_id: str, round_: int, ranking_id: int, cands, groups,
+             emit: Emit = _quiet):
+        self._wait_note(emit)
+        emit(_progress("learning", "learning from your ranking"))
+        learned = self.pipeline.learn([c["rollout"] for c in cands], groups)
+        emit({"event": "learned", "session_id": session_id,
+              **result_fields(round_, learned.omega, learned.deployed, learned.uncertainty,
+                              _finite(learned.loss), learned.accuracy,
+                              learned.gait_probabilities)})
+        emit(_progress("simulating", "simulating the learned behaviour"))
+
+        def preview(poses: list[dict]) -> None:
+            emit({"event": "preview", "kind": "result", "session_id": session_id, "round": round_,
+                  "seconds": self.settings.seconds,
+                  "preview_seconds": min(PREVIEW_SECONDS, self.settings.seconds),
+                  "poses": poses[0]})
+            if self.settings.seconds > PREVIEW_SECONDS:
+                emit(_progress("finishing", f"simulating the rest of the {self.settings.seconds:g} s"))
+
+        stored = self.pipeline.simulate([learned.deployed],
+                                        on_preview=None if emit is _quiet else preview)[0]
+        self.store.add_result(ranking_id, session_id, round_, NewResult(
+            learned.omega.to_list(), learned.deployed.to_list(), learned.uncertainty,
+            _finite(learned.loss), learned.accuracy, stored.hash, stored.summary,
+            learned.gait_probabilities))
+        return self.store.result_for(ranking_id)
+
+    def _fit_stored(self, ranking) -> object:
+        cands = self.store.candidates(ranking["session_id"], ranking["round"])
+        index = {c["id"]: i for i, c in enumerate(cands)}
+        groups = [[index[cid] for cid in g] for g in json.loads(ranking["ranking"])]
+        return self._fit(ranking["session_id"], ranking["round"], ranking["id"], cands, groups)
+
+    def recover(self) -> int:
+        """Fit every ranking whose fit a stop cut off; the number fitted."""
+        done = 0
+        for ranking in self.store.pending_rankings():
+            try:
+                self._fit_stored(ranking)
+                done += 1
+            except GaitprefError as exc:  # e.g. its rollout files were deleted; keep the ranking
+                log.warning("ranking %s of session %s not recovered: %s", ranking["id"],
+                            ranking["session_id"], exc)
+        return done
+
+    def _result(self, session_id: str, round_: int):
+        """The result of the round's latest ranking (fitted now if a stop cut it off)."""
         ranking = self.store.latest_ranking(session_id, round_)
         if ranking is None:
             return None
-        result = self.store.result_for(ranking["id"])
-        if result is None:  # killed between the ranking and its fit: fit it now
-            cands = self.store.candidates(session_id, round_)
-            index = {c["id"]: i for i, c in enumerate(cands)}
-            groups = [[index[cid] for cid in g] for g in json.loads(ranking["ranking"])]
-            self._learn(session_id, round_, ranking["id"], cands, groups)
-            result = self.store.result_for(ranking["id"])
-        return result
+        return self.store.result_for(ranking["id"]) or self._fit_stored(ranking)
 
-    def refine(self, session_id: str) -> dict:
+    def refine(self, session_id: str, emit: Emit = _quiet) -> dict:
         session = self.require_session(session_id)
         round_ = self.store.latest_round(session_id)
-        result = self._result_or_recover(session_id, round_)
+        result = self._result(session_id, round_)
         if result is None:
             raise ApiError(409, f"round {round_} has no ranking yet; rank its candidates first")
+        probs = result["gait_probabilities"]
         learned = Learned(Omega.from_sequence(json.loads(result["omega"])),
                           Omega.from_sequence(json.loads(result["omega_deployed"])),
-                          json.loads(result["uncertainty"]), result["loss"], result["accuracy"], 0.0)
+                          json.loads(result["uncertainty"]), result["loss"], result["accuracy"], 0.0,
+                          None if probs is None else json.loads(probs))
         seed = int(session_id[:8], 16) + round_ if _is_hex(session_id[:8]) else round_
-        proposals = self.pipeline.refine(learned, session["n"], seed)
-        stored = self.pipeline.simulate([o for o, _ in proposals])
-        with self.store.tx() as db:
-            if self.store.latest_round(session_id) != round_:
-                raise ApiError(409, "another refine of this session finished first; reload it")
-            self._insert_round(db, session_id, round_ + 1, "refine", proposals, stored)
+        self.check_room()
+        head = {"session_id": session_id, "round": round_ + 1, "description": session["description"],
+                "n": session["n"], "source": "refine",
+                "relative_to": relative_json(round_, learned.deployed)}
+        candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed),
+                                               emit, head, last=learned.deployed)
+        try:
+            self.store.add_round(session_id, round_ + 1, "refine", candidates)
+        except StoreConflict:
+            raise ApiError(409, "another refine of this session finished first; reload it") from None
         return self.round_json(session_id, round_ + 1)
 
     # behaviours -------------------------------------------------------------------------------
     def save_behaviour(self, name: str, session_id: str) -> dict:
         self.require_session(session_id)
         round_ = self.store.latest_round(session_id)
-        result = self._result_or_recover(session_id, round_) or self.store.latest_result(session_id)
+        result = self._result(session_id, round_) or self.store.latest_result(session_id)
         if result is None:
             raise ApiError(409, "this session has nothing learned yet; rank and learn first")
         behaviour_id = "b" + secrets.token_hex(5)
-        with self.store.tx() as db:
-            db.execute("INSERT INTO behaviours (id, name, session_id, result_id, created) "
-                       "VALUES (?, ?, ?, ?, ?)", (behaviour_id, name, session_id, result["id"], now()))
+        with _name_conflict():
+            self.store.add_behaviour(behaviour_id, name, session_id, result["id"])
         return behaviour_json(self.store.behaviour(behaviour_id))
 
     def behaviour(self, behaviour_id: str) -> dict:
+        return behaviour_json(self._behaviour_row(behaviour_id))
+
+    def _behaviour_row(self, behaviour_id: str):
         row = self.store.behaviour(behaviour_id)
         if row is None:
             raise ApiError(404, f"no behaviour {behaviour_id!r}")
-        return behaviour_json(row)
+        return row
+
+    def _owned(self, behaviour_id: str, session_id: str):
+        """The behaviour, if `session_id` is the key of the session it was saved from."""
+        row = self._behaviour_row(behaviour_id)
+        if not secrets.compare_digest(row["session_id"].encode(), session_id.encode()):
+            raise ApiError(403, "only the session this behaviour was saved from may change it; "
+                                "session_id is not that session")
+        return row
+
+    def rename_behaviour(self, behaviour_id: str, name: str, session_id: str) -> dict:
+        self._owned(behaviour_id, session_id)
+        with _name_conflict():
+            self.store.rename_behaviour(behaviour_id, name)
+        return behaviour_json(self.store.behaviour(behaviour_id))
+
+    def delete_behaviour(self, behaviour_id: str, session_id: str) -> dict:
+        row = self._owned(behaviour_id, session_id)
+        self.store.delete_behaviour(behaviour_id)
+        return {"id": behaviour_id, "name": row["name"], "deleted": True}
+
+
+def _progress(stage: str, text: str) -> dict:
+    return {"event": "progress", "stage": stage, "text": text}
+
+
+@contextmanager
+def _name_conflict() -> Iterator[None]:
+    try:
+        yield
+    except NameTaken as exc:
+        raise ApiError(409, f"a behaviour named {exc.name!r} is in the library already; choose "
+                            f"another name (e.g. {exc.suggestion!r}) or rename the saved one",
+                       extra={"suggestion": exc.suggestion}) from None
 
 
 def _finite(x: float) -> float:
@@ -369,57 +515,107 @@ def _is_hex(text: str) -> bool:
     return bool(text) and all(c in "0123456789abcdef" for c in text)
 
 
-def _error(status: int, message: str) -> JSONResponse:
-    return JSONResponse({"error": message}, status_code=status)
+def error_response(status: int, message: str, headers: dict | None = None,
+                   extra: dict | None = None) -> JSONResponse:
+    # A message may quote input; a lone surrogate in it must not turn the 4xx into a 500.
+    message = message.encode("utf-8", "backslashreplace").decode("utf-8")
+    return JSONResponse({"error": message, **(extra or {})}, status_code=status, headers=headers)
 
 
-def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool = True) -> FastAPI:
-    state = App(settings, pipeline)
+def error_of(exc: Exception) -> tuple[int, str, dict | None]:
+    """(status, one-line message, headers) for an error raised by a handler's work."""
+    from gaitpref.language.errors import LLMError
+
+    if isinstance(exc, ApiError):
+        return exc.status, exc.message, exc.headers
+    if isinstance(exc, LLMError):  # the language model failed, not the request
+        log.warning("language backend failed: %s", exc)
+        return 502, (f"the language backend failed: {llm_failure(exc)}; the server's log has "
+                     "the details"), None
+    if isinstance(exc, GaitprefError):
+        return 400, str(exc), None
+    log.error("internal error", exc_info=exc)
+    return 500, f"internal error: {type(exc).__name__}", None
+
+
+def llm_failure(exc: Exception) -> str:
+    """What went wrong with the LLM, in words of the app's own: an upstream message can hold
+    the base URL's credentials or the request's headers (some servers echo Authorization), so
+    none of its text reaches an HTTP client; the operator finds it in the log."""
+    from gaitpref.language import errors
+
+    for kind, words in ((errors.LLMAuthError, "the LLM server rejected the API key"),
+                        (errors.LLMTimeoutError, "the LLM server did not answer in time"),
+                        (errors.LLMConnectionError, "the LLM server could not be reached"),
+                        (errors.LLMRefusalError, "the model declined to answer"),
+                        (errors.LLMResponseError, "the model gave no usable answer")):
+        if isinstance(exc, kind):
+            return words
+    return "the LLM server refused or failed the request"
+
+
+def _body_problem(exc: Exception) -> str:
+    """FastAPI answers 400 "There was an error parsing the body" for any failure reading or
+    decoding the body (fastapi/routing.py, get_request_handler); say which."""
+    cause = exc.__cause__
+    if isinstance(cause, RecursionError):
+        return "request body is nested too deeply"
+    if isinstance(cause, UnicodeDecodeError):
+        return "request body is not valid UTF-8 JSON"
+    return "the request body could not be read"
+
+
+def create_app(settings: Settings) -> FastAPI:
+    state = App(settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        if warm:  # load the embedder, policy and MuJoCo before the first request
-            await run_in_threadpool(state.pipeline.warm_up)
+        # Load the embedder, policy and MuJoCo before the first request, then finish the fits
+        # a stop cut off, so a restarted server shows every submitted ranking's result.
+        await run_in_threadpool(state.pipeline.warm_up)
+        await run_in_threadpool(state.model_json)
+        recovered = await run_in_threadpool(state.recover)
+        if recovered:
+            log.warning("fitted %d ranking(s) that the last stop cut off", recovered)
         yield
         state.pipeline.close()
 
     app = FastAPI(title="gaitpref", docs_url=None, redoc_url=None, openapi_url=None,
-                  lifespan=lifespan)
+                  lifespan=lifespan, max_body_size=MAX_BODY)
     app.state.gaitpref = state
 
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError):
-        return _error(exc.status, exc.message)
+        return error_response(exc.status, exc.message, exc.headers, exc.extra)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        parts = []
-        for e in exc.errors():
-            where = ".".join(str(p) for p in e.get("loc", ()) if p != "body")
-            parts.append(f"{where}: {e.get('msg')}" if where else str(e.get("msg")))
-        return _error(400, "; ".join(parts) or "invalid request")
+        return error_response(400, validation_message(list(exc.errors())))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
         message = exc.detail if isinstance(exc.detail, str) else "request failed"
+        headers = None
         if exc.status_code == 404 and message == "Not Found":
             message = f"no such resource: {request.url.path}"
         elif exc.status_code == 405:
             message = f"{request.method} is not allowed on {request.url.path}"
-        return _error(exc.status_code, message)
+        elif exc.status_code == 413:  # FastAPI stopped reading a chunked body at the limit
+            message = f"request body is over the limit of {MAX_BODY} bytes"
+            headers = {"Connection": "close"}  # else uvicorn reads (and drops) the rest of it
+        elif exc.status_code == 400 and message == "There was an error parsing the body":
+            message = _body_problem(exc)
+        return error_response(exc.status_code, message, headers)
 
     @app.exception_handler(GaitprefError)
     async def _gaitpref(request: Request, exc: GaitprefError):
-        from gaitpref.language.errors import LLMError
-
-        if isinstance(exc, LLMError):  # the language model failed, not the request
-            return _error(502, f"the language backend failed: {exc}")
-        return _error(400, str(exc))
+        status, message, _ = error_of(exc)
+        return error_response(status, message)
 
     @app.exception_handler(Exception)
     async def _internal(request: Request, exc: Exception):
         log.exception("internal error on %s", request.url.path)
-        return _error(500, f"internal error: {type(exc).__name__}")
+        return error_response(500, f"internal error: {type(exc).__name__}")
 
     # the page ---------------------------------------------------------------------------------
     static = static_dir()
@@ -432,42 +628,38 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
 
     # the API ----------------------------------------------------------------------------------
     @app.get("/api/health")
-    def health():
+    async def health():
         return {"ok": True, "backend": settings.backend, "policy": settings.policy,
                 "seconds": settings.seconds, "n_min": N_MIN, "n_max": N_MAX,
                 "max_description": MAX_DESCRIPTION}
 
     @app.get("/api/model")
-    def model():
+    async def model():  # made at warm-up
         return Response(state.model_json(), media_type="application/json",
                         headers={"Cache-Control": "public, max-age=3600"})
 
+    async def compute(request: Request, fn: Callable[..., dict], *args, status: int = 200):
+        """fn's answer as one JSON object, or streamed as NDJSON if the client asks."""
+        if NDJSON in request.headers.get("accept", ""):
+            return await state.queue.stream(fn, *args, status=status)
+        return JSONResponse(await state.queue.run(fn, *args), status_code=status)
+
     @app.post("/api/sessions", status_code=201)
-    async def create_session(request: Request):
-        body = await json_body(request)
-        description = check_description(body.get("description"))
-        n = check_n(body.get("n"))
-        backend = check_backend(body.get("backend"), settings.backend)
-        out = await run_in_threadpool(state.create_session, description, n, backend)
-        return JSONResponse(out, status_code=201)
+    async def create_session(request: Request, body: SessionRequest):
+        return await compute(request, state.create_session, body.description,
+                             body.n or DEFAULT_N, body.backend or settings.backend, status=201)
 
     @app.get("/api/sessions/{session_id}")
     async def get_session(session_id: str):
         return await run_in_threadpool(state.history, session_id)
 
     @app.post("/api/sessions/{session_id}/ranking")
-    async def ranking(session_id: str, request: Request):
-        body = await json_body(request)
-        if "order" not in body:
-            raise ApiError(400, "order is missing; expected {\"order\": [[ids best first]]}")
-        return await run_in_threadpool(state.submit_ranking, session_id, body["order"])
+    async def ranking(request: Request, session_id: str, body: RankingRequest):
+        return await compute(request, state.submit_ranking, session_id, body.order)
 
     @app.post("/api/sessions/{session_id}/refine")
-    async def refine(session_id: str, request: Request):
-        raw = await request.body()
-        if raw.strip():  # no body needed; if one is sent it must at least be a JSON object
-            await json_body(request)
-        return await run_in_threadpool(state.refine, session_id)
+    async def refine(request: Request, session_id: str, body: EmptyRequest):
+        return await compute(request, state.refine, session_id)
 
     @app.get("/api/behaviours")
     async def behaviours():
@@ -475,16 +667,24 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
         return {"behaviours": [behaviour_json(r) for r in rows]}
 
     @app.post("/api/behaviours", status_code=201)
-    async def save_behaviour(request: Request):
-        body = await json_body(request)
-        name = check_name(body.get("name"))
-        session_id = check_id(body.get("session_id"), "session_id")
-        out = await run_in_threadpool(state.save_behaviour, name, session_id)
+    async def save_behaviour(body: BehaviourRequest):
+        out = await run_in_threadpool(state.save_behaviour, body.name, body.session_id)
         return JSONResponse(out, status_code=201)
 
     @app.get("/api/behaviours/{behaviour_id}")
     async def get_behaviour(behaviour_id: str):
         return await run_in_threadpool(state.behaviour, behaviour_id)
+
+    @app.patch("/api/behaviours/{behaviour_id}")
+    async def rename_behaviour(behaviour_id: str, body: RenameRequest):
+        return await run_in_threadpool(state.rename_behaviour, behaviour_id, body.name,
+                                       body.session_id)
+
+    # DELETE is never a CORS "simple" request (a cross-site page needs a preflight, which this
+    # server does not answer), so the guard's JSON rule for POST bodies is not needed here.
+    @app.delete("/api/behaviours/{behaviour_id}")
+    async def delete_behaviour(behaviour_id: str, body: DeleteRequest):
+        return await run_in_threadpool(state.delete_behaviour, behaviour_id, body.session_id)
 
     @app.get("/api/behaviours/{behaviour_id}/export")
     async def export_behaviour(behaviour_id: str):
@@ -493,8 +693,9 @@ def create_app(settings: Settings, pipeline: Pipeline | None = None, warm: bool 
                "omega": b["omega"], "omega_deployed": b["omega_deployed"],
                "omega_words": b["omega_words"], "components": list(COMPONENTS),
                "uncertainty": b["uncertainty"], "summary": b["summary"], "policy": settings.policy,
-               "session_id": b["session_id"], "round": b["round"], "created": b["created"],
-               "rollout": b["rollout"]}
+               "round": b["round"], "created": b["created"],
+               "rollout": b["rollout"],
+               "robot": robot_command_json(Omega.from_sequence(b["omega_deployed"]))}
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in b["name"])[:60] or "behaviour"
         return Response(json.dumps(doc, indent=2) + "\n", media_type="application/json",
                         headers={"Content-Disposition": f'attachment; filename="{safe}.json"'})

@@ -23,35 +23,17 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse
 
-from gaitpref.app.server import (App, ApiError, N_MAX, N_MIN, check_description, check_text,
-                                 json_body, rollout_urls, static_dir)
-from gaitpref.app.store import dumps, now
+from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RankingRequest, RatingsRequest,
+                                   TrialRequest)
+from gaitpref.app.server import App, ApiError, static_dir
 from gaitpref.errors import ConfigError
 from gaitpref.task.omega import Omega
 
 METHODS = ("LGPL", "PL", "L2R", "L2RF")
-
-STUDY_SCHEMA = """
-CREATE TABLE IF NOT EXISTS study_trials (
-    id TEXT PRIMARY KEY,
-    participant TEXT NOT NULL,
-    description TEXT NOT NULL,
-    lgpl_session TEXT NOT NULL,
-    pl_session TEXT NOT NULL,
-    set_order TEXT NOT NULL,           -- JSON: which method each blinded set is
-    l2r_omega TEXT NOT NULL, l2r_rollout TEXT NOT NULL, l2r_summary TEXT NOT NULL,
-    feedback TEXT, l2rf_omega TEXT, l2rf_rollout TEXT, l2rf_summary TEXT,
-    final_order TEXT,                  -- JSON: the method behind each blinded final label
-    ratings TEXT,                      -- JSON {method: 1-7}
-    best TEXT,                         -- method picked as best
-    created REAL NOT NULL,
-    completed REAL
-);
-"""
 
 
 @dataclass(frozen=True)
@@ -85,97 +67,134 @@ def load_study(path: Path) -> StudyConfig:
 
 
 class Study:
+    """Blinding: the participant addresses a trial's sets by number, never by session id, and
+    sees no rationale; the final behaviours and L2R play from trial URLs that carry no rollout
+    hash, so none can be matched to a set (or a method) by its name. Once the finals are
+    shown the rankings and feedback are fixed; once rated, the trial takes nothing more."""
+
     def __init__(self, app: App, config: StudyConfig) -> None:
         self.app = app
+        self.store = app.store
         self.config = config
-        app.store.read().executescript(STUDY_SCHEMA)
 
     def _trial(self, trial_id: str):
-        row = self.app.store.read().execute("SELECT * FROM study_trials WHERE id = ?",
-                                            (trial_id,)).fetchone()
+        row = self.store.trial(trial_id)
         if row is None:
             raise ApiError(404, f"no trial {trial_id!r}")
         return row
 
+    def _open(self, trial_id: str, what: str):
+        """The trial, if it still takes `what` (rankings, feedback)."""
+        trial = self._trial(trial_id)
+        if trial["completed"] is not None:
+            raise ApiError(409, f"this trial is complete; it takes no more {what}")
+        if trial["final_order"] is not None:
+            raise ApiError(409, f"the final behaviours have been shown; this trial takes no "
+                                f"more {what}")
+        return trial
+
     def start(self, participant: str, description: str) -> dict:
         n = self.config.n
-        lgpl = self.app.create_session(description, n, self.app.settings.backend, kind="study-lgpl")
-        pl = self.app.create_session(description, n, "random", kind="study-pl")
+        self.app.check_room(new_sessions=2)
+        lgpl = self.app.create_session(description, n, self.app.settings.backend, kind="study-lgpl",
+                                       checked=True)
+        pl = self.app.create_session(description, n, "random", kind="study-pl", checked=True)
         l2r = self.app.pipeline.generator().best_guess(description)
         stored = self.app.pipeline.simulate([l2r])[0]
-        trial_id = "t" + secrets.token_hex(5)
+        trial_id = "t" + secrets.token_hex(8)
         sets = [("LGPL", lgpl), ("PL", pl)]
         random.SystemRandom().shuffle(sets)
-        with self.app.store.tx() as db:
-            db.execute("INSERT INTO study_trials (id, participant, description, lgpl_session, "
-                       "pl_session, set_order, l2r_omega, l2r_rollout, l2r_summary, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                       (trial_id, participant, description, lgpl["session_id"], pl["session_id"],
-                        dumps([m for m, _ in sets]), dumps(l2r.to_list()), stored.hash,
-                        dumps(stored.summary), now()))
+        self.store.add_trial(trial_id, participant, description, lgpl["session_id"],
+                             pl["session_id"], [m for m, _ in sets], l2r.to_list(), stored.hash,
+                             stored.summary)
         return {"trial_id": trial_id, "description": description,
-                "sets": [{"set": i + 1, "session_id": s["session_id"], "candidates": s["candidates"]}
+                "sets": [{"set": i + 1, "candidates": s["candidates"]}
                          for i, (_, s) in enumerate(sets)],
-                "l2r": rollout_urls(stored.hash)}
+                "l2r": trial_urls(trial_id, "l2r")}
+
+    def _set_session(self, trial, set_number: int) -> str:
+        order = json.loads(trial["set_order"])
+        if not 1 <= set_number <= len(order):
+            raise ApiError(404, f"trial {trial['id']} has sets 1 to {len(order)}, not {set_number}")
+        return trial["lgpl_session"] if order[set_number - 1] == "LGPL" else trial["pl_session"]
+
+    def rank_set(self, trial_id: str, set_number: int, order: list[list[str]]) -> dict:
+        trial = self._open(trial_id, "rankings")
+        session_id = self._set_session(trial, set_number)
+        result = self.app.submit_ranking(session_id, order, study=True)
+        return {"trial_id": trial_id, "set": set_number, "round": result["round"], "ranked": True}
 
     def feedback(self, trial_id: str, text: str) -> dict:
-        trial = self._trial(trial_id)
+        trial = self._open(trial_id, "feedback")
+        self.app.check_room()
         current = Omega.from_sequence(json.loads(trial["l2r_omega"]))
         revised = self.app.pipeline.generator().revise(trial["description"], current, text)
         stored = self.app.pipeline.simulate([revised.deployed()])[0]
-        with self.app.store.tx() as db:
-            db.execute("UPDATE study_trials SET feedback = ?, l2rf_omega = ?, l2rf_rollout = ?, "
-                       "l2rf_summary = ? WHERE id = ?",
-                       (text, dumps(revised.to_list()), stored.hash, dumps(stored.summary), trial_id))
-        return {"trial_id": trial_id, **rollout_urls(stored.hash)}
+        self.store.set_feedback(trial_id, text, revised.to_list(), stored.hash, stored.summary)
+        return {"trial_id": trial_id, "revised": True}
+
+    def _rollouts(self, trial) -> dict[str, str]:
+        rollouts = {}
+        for method, sid in (("LGPL", trial["lgpl_session"]), ("PL", trial["pl_session"])):
+            result = self.store.latest_result(sid)
+            if result is None:
+                raise ApiError(409, "rank both sets of candidates first")
+            rollouts[method] = result["rollout"]
+        if trial["l2rf_rollout"] is None:
+            raise ApiError(409, "give your feedback on the first behaviour first")
+        rollouts["L2R"], rollouts["L2RF"] = trial["l2r_rollout"], trial["l2rf_rollout"]
+        return rollouts
 
     def finals(self, trial_id: str) -> dict:
         trial = self._trial(trial_id)
-        omegas, rollouts = {}, {}
-        for method, sid in (("LGPL", trial["lgpl_session"]), ("PL", trial["pl_session"])):
-            result = self.app.store.latest_result(sid)
-            if result is None:
-                raise ApiError(409, "rank both sets of candidates first")
-            omegas[method], rollouts[method] = json.loads(result["omega_deployed"]), result["rollout"]
-        if trial["l2rf_rollout"] is None:
-            raise ApiError(409, "give your feedback on the first behaviour first")
-        omegas["L2R"], rollouts["L2R"] = json.loads(trial["l2r_omega"]), trial["l2r_rollout"]
-        omegas["L2RF"], rollouts["L2RF"] = json.loads(trial["l2rf_omega"]), trial["l2rf_rollout"]
+        self._rollouts(trial)  # everything ranked and revised?
         order = json.loads(trial["final_order"]) if trial["final_order"] else None
         if order is None:
             order = list(METHODS)
             random.SystemRandom().shuffle(order)
-            with self.app.store.tx() as db:
-                db.execute("UPDATE study_trials SET final_order = ? WHERE id = ? AND final_order IS NULL",
-                           (dumps(order), trial_id))
-            order = json.loads(self._trial(trial_id)["final_order"])
+            order = self.store.fix_final_order(trial_id, order)
         return {"trial_id": trial_id, "description": trial["description"],
-                "behaviours": [{"label": str(i + 1), **rollout_urls(rollouts[m])}
-                               for i, m in enumerate(order)]}
+                "behaviours": [{"label": str(i + 1), **trial_urls(trial_id, f"finals/{i + 1}")}
+                               for i in range(len(order))]}
 
-    def rate(self, trial_id: str, ratings, best) -> dict:
+    def rollout_of(self, trial_id: str, which: str) -> str:
+        """The rollout behind a trial URL: "l2r", or a final's label once the finals are shown."""
         trial = self._trial(trial_id)
+        if which == "l2r":
+            return trial["l2r_rollout"]
+        order = json.loads(trial["final_order"]) if trial["final_order"] else []
+        if which not in [str(i + 1) for i in range(len(order))]:
+            raise ApiError(404, f"trial {trial_id} has no final behaviour {which!r} (yet)")
+        return self._rollouts(trial)[order[int(which) - 1]]
+
+    def rate(self, trial_id: str, ratings: dict[str, int], best: str) -> dict:
+        trial = self._trial(trial_id)
+        if trial["completed"] is not None:
+            raise ApiError(409, "this trial is rated already; ratings are given once")
         if not trial["final_order"]:
             raise ApiError(409, "watch the final behaviours first")
         order = json.loads(trial["final_order"])
         labels = [str(i + 1) for i in range(len(order))]
-        if not isinstance(ratings, dict) or sorted(ratings) != labels:
+        if sorted(ratings) != labels:
             raise ApiError(400, f"ratings must map every label {', '.join(labels)} to 1-7")
-        for label, value in ratings.items():
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 7:
-                raise ApiError(400, f"rating for {label} must be an integer 1-7, got {value!r}")
         if best not in labels:
             raise ApiError(400, f"best must be one of {', '.join(labels)}, got {best!r}")
         by_method = {order[int(k) - 1]: v for k, v in ratings.items()}
-        with self.app.store.tx() as db:
-            db.execute("UPDATE study_trials SET ratings = ?, best = ?, completed = ? WHERE id = ?",
-                       (dumps(by_method), order[int(best) - 1], now(), trial_id))
+        if not self.store.set_ratings(trial_id, by_method, order[int(best) - 1]):
+            raise ApiError(409, "this trial is rated already; ratings are given once")
         return {"trial_id": trial_id, "done": True}
+
+
+def trial_urls(trial_id: str, which: str) -> dict:
+    base = f"/api/study/trials/{trial_id}/{which}"
+    return {"video_url": f"{base}/poses", "poses_url": f"{base}/poses",
+            "mp4_url": f"{base}/video.mp4"}
 
 
 def attach_study(app: FastAPI, path: Path) -> Study:
     config = load_study(path)
-    study = Study(app.state.gaitpref, config)
+    state = app.state.gaitpref
+    study = Study(state, config)
     app.state.study = study
 
     @app.get("/study", include_in_schema=False)
@@ -187,27 +206,47 @@ def attach_study(app: FastAPI, path: Path) -> Study:
         return {"title": config.title, "n": config.n, "tasks": list(config.tasks)}
 
     @app.post("/api/study/trials", status_code=201)
-    async def start(request: Request):
-        body = await json_body(request)
-        participant = check_text(body.get("participant", "anonymous"), "participant", 100)
-        description = check_description(body.get("description"))
-        out = await run_in_threadpool(study.start, participant, description)
+    async def start(body: TrialRequest):
+        out = await state.queue.run(study.start, body.participant, body.description)
         return JSONResponse(out, status_code=201)
 
+    @app.post("/api/study/trials/{trial_id}/sets/{set_number}/ranking")
+    async def rank_set(trial_id: str, set_number: int, body: RankingRequest):
+        return await state.queue.run(study.rank_set, trial_id, set_number, body.order)
+
     @app.post("/api/study/trials/{trial_id}/feedback")
-    async def feedback(trial_id: str, request: Request):
-        body = await json_body(request)
-        text = check_text(body.get("text"), "text", 500)
-        return await run_in_threadpool(study.feedback, trial_id, text)
+    async def feedback(trial_id: str, body: FeedbackRequest):
+        return await state.queue.run(study.feedback, trial_id, body.text)
 
     @app.get("/api/study/trials/{trial_id}/finals")
     async def finals(trial_id: str):
         return await run_in_threadpool(study.finals, trial_id)
 
     @app.post("/api/study/trials/{trial_id}/ratings")
-    async def rate(trial_id: str, request: Request):
-        body = await json_body(request)
-        return await run_in_threadpool(study.rate, trial_id, body.get("ratings"), body.get("best"))
+    async def rate(trial_id: str, body: RatingsRequest):
+        return await run_in_threadpool(study.rate, trial_id, body.ratings, body.best)
+
+    def _rollout(trial_id: str, which: str) -> str:
+        digest = study.rollout_of(trial_id, which)
+        if not state.pipeline.rollout_exists(digest):
+            raise ApiError(404, "this behaviour's rollout is missing from the data directory")
+        return digest
+
+    @app.get("/api/study/trials/{trial_id}/l2r/poses")
+    @app.get("/api/study/trials/{trial_id}/finals/{label}/poses")
+    def trial_poses(trial_id: str, label: str = "l2r"):
+        digest = _rollout(trial_id, label)
+        return FileResponse(state.pipeline.poses_path(digest), media_type="application/json",
+                            headers={"Cache-Control": "no-store"})
+
+    @app.get("/api/study/trials/{trial_id}/l2r/video.mp4")
+    @app.get("/api/study/trials/{trial_id}/finals/{label}/video.mp4")
+    def trial_video(trial_id: str, label: str = "l2r"):
+        digest = _rollout(trial_id, label)
+        try:
+            path = state.pipeline.video_path(digest, render=True)
+        except Exception as exc:  # no GL here, say so rather than 500
+            raise ApiError(503, f"the video could not be rendered on this machine: {exc}") from None
+        return FileResponse(path, media_type="video/mp4", headers={"Cache-Control": "no-store"})
 
     return study
-

@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import argparse
 
-BACKEND_CHOICES = ("offline", "openai", "random")
+from gaitpref.cli.checks import non_negative_int
+from gaitpref.language.config import BACKENDS  # stdlib-only module: still a light import
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("description", help='what the robot should do, e.g. "a scared dog"')
     parser.add_argument("-n", type=int, default=4, help="how many candidates (default 4)")
-    parser.add_argument("--backend", choices=BACKEND_CHOICES, default=None,
+    parser.add_argument("--backend", choices=BACKENDS, default=None,
                         help="offline prior (default), an OpenAI-compatible LLM, or random")
     parser.add_argument("--base-url", default=None, help="chat-completions server, e.g. "
                         "http://localhost:11434/v1 for Ollama")
@@ -21,9 +22,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="name of the environment variable holding the API key")
     parser.add_argument("--temperature", type=float, default=None)
     parser.add_argument("--timeout", type=float, default=None, dest="timeout_s",
-                        help="seconds to wait for one LLM answer")
-    parser.add_argument("--max-retries", type=int, default=None)
-    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+                        help="seconds the LLM may take in all, retries and re-asks included "
+                             "(default 25)")
+    parser.add_argument("--max-retries", type=int, default=None,
+                        help="re-asks after an invalid answer, and transport retries (default 2)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="sampling seed (default 0)")
     parser.add_argument("--no-cache", action="store_true",
                         help="do not replay or record LLM exchanges")
     parser.add_argument("--config", default=None, help="a gaitpref.toml (default ./gaitpref.toml)")

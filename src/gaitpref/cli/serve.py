@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
+
+from gaitpref.language.config import BACKENDS  # stdlib-only module: still a light import
 
 DATA_ENV = "GAITPREF_DATA_DIR"
 
@@ -29,7 +32,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data-dir", type=Path, default=None,
                         help=f"where the database and rollouts live (default ${DATA_ENV} or the "
                              "user data directory)")
-    parser.add_argument("--backend", choices=("offline", "openai", "random"), default="offline",
+    parser.add_argument("--backend", choices=BACKENDS, default="offline",
                         help="candidate generator (default offline: the embedded prior)")
     parser.add_argument("--policy", choices=("controller", "learned"), default="learned",
                         help="policy that plays each omega (default learned: the shipped PPO policy, which meets the full-grid contract)")
@@ -40,6 +43,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "request for export)")
     parser.add_argument("--study", type=Path, default=None,
                         help="run the user study described by this TOML file")
+    parser.add_argument("--max-queue", type=int, default=8,
+                        help="requests that may wait for the simulator at once; one more is told "
+                             "503 with Retry-After (default 8)")
+    parser.add_argument("--max-sessions", type=int, default=1000,
+                        help="refuse new sessions once the database holds this many (default "
+                             "1000; a session's rollouts take about 2.5 MB)")
+    parser.add_argument("--min-free-mb", type=int, default=500,
+                        help="refuse work that writes rollouts when the data directory's disk "
+                             "has less free space than this (default 500 MB)")
     parser.add_argument("--log-level", default="warning")
 
 
@@ -50,18 +62,40 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--port must be in [0, 65535], got {args.port}")
     if not 0.5 <= args.seconds <= 60:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
+    if not 1 <= args.max_queue <= 32:
+        raise ConfigError(f"--max-queue must be in [1, 32], got {args.max_queue}")
+    if args.max_sessions < 1:
+        raise ConfigError(f"--max-sessions must be at least 1, got {args.max_sessions}")
+    if args.min_free_mb < 0:
+        raise ConfigError(f"--min-free-mb must be at least 0, got {args.min_free_mb}")
     if args.study is not None:
         if not args.study.is_file():
             raise ConfigError(f"no study file {args.study}")
         from gaitpref.app.study import load_study
 
         load_study(args.study)  # a bad file fails now, before the models load
+    from gaitpref.app.guard import allowed_hosts  # light: stdlib and starlette's types
+
+    hosts = allowed_hosts(args.host)
+    if hosts is None:
+        print(f"gaitpref serve: warning: --host {args.host} is not a loopback address: anyone who "
+              "can reach this machine can use the app, read the saved behaviours and change any "
+              "session whose id they learn (there is no login); keep to a trusted network",
+              file=sys.stderr, flush=True)
     os.environ.setdefault("MUJOCO_GL", "egl")
     data_dir = (args.data_dir or default_data_dir()).expanduser()
     try:
         data_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create the data directory {data_dir}: {exc}") from None
+    from gaitpref.app.server import MAX_BODY, Settings, create_app
+    from gaitpref.app.store import prepare_database
+
+    settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
+                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
+                        max_queue=args.max_queue, max_sessions=args.max_sessions,
+                        min_free_mb=args.min_free_mb)
+    prepare_database(settings.db)  # a wrong --db fails now, before the models load
 
     try:  # fail here with one line rather than inside the server's start-up
         from gaitpref.policies.base import make_policy
@@ -74,11 +108,8 @@ def run(args: argparse.Namespace) -> int:
 
     import uvicorn
 
-    from gaitpref.app.server import Settings, create_app
+    from gaitpref.app.guard import KEEP_ALIVE, RequestGuard, deadline_protocol
 
-    settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
-                        policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
-                        study=args.study)
     app = create_app(settings)
     if args.study is not None:
         from gaitpref.app.study import attach_study
@@ -86,8 +117,9 @@ def run(args: argparse.Namespace) -> int:
         attach_study(app, args.study)
         print(f"gaitpref serve: user study from {args.study}; participants open /study", flush=True)
     print(f"gaitpref serve: data in {data_dir}, database {settings.db}", flush=True)
-    config = uvicorn.Config(app, host=args.host, port=args.port, log_level=args.log_level,
-                            access_log=False)
+    config = uvicorn.Config(RequestGuard(app, MAX_BODY, hosts), host=args.host, port=args.port,
+                            log_level=args.log_level, access_log=False,
+                            http=deadline_protocol(), timeout_keep_alive=KEEP_ALIVE)
     server = uvicorn.Server(config)
     _announce(server, args.host)
     server.run()

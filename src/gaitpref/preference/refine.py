@@ -43,9 +43,18 @@ class Belief:
                    _finite_or_none(result.uncertainty[0]), _finite_or_none(result.uncertainty[1]))
 
     @classmethod
-    def from_stored(cls, raw: Omega, uncertainty: Mapping[str, float | None]) -> "Belief":
-        """From what the app stores: the raw omega, whose gait weights are the gait
-        probabilities, and the uncertainty by component."""
+    def from_stored(cls, raw: Omega, uncertainty: Mapping[str, float | None],
+                    gait_probabilities: Mapping[str, float] | None = None) -> "Belief":
+        """From what the app stores: the raw omega, the uncertainty by component and P(gait)
+        by name where the learner gave it (else the raw omega's gait weights, normalised:
+        the discrete-gait learner stores its probabilities there too)."""
+        if gait_probabilities:
+            probs = np.array([float(gait_probabilities.get(g, 0.0)) for g in GAITS])
+            if probs.sum() > 0:
+                best = GAITS[int(np.argmax(probs))]
+                return cls(Omega.clipped([raw.velocity, raw.pitch, *one_hot(best)]), tuple(float(p) for p in probs / probs.sum()),
+                           _finite_or_none(uncertainty.get("velocity")),
+                           _finite_or_none(uncertainty.get("pitch")))
         weights = np.clip(raw.gait_weights, 0.0, None)
         probs = weights / weights.sum() if weights.sum() > 0 else np.full(len(GAITS), 1 / len(GAITS))
         return cls(raw.deployed(), tuple(float(p) for p in probs),

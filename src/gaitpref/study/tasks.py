@@ -46,9 +46,13 @@ def resolve_tasks(value: str | Path | None) -> Path:
 def load_tasks(path: str | Path | None = None) -> list[StudyTask]:
     path = resolve_tasks(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"tasks file {path} does not exist") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"tasks file {path} is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:  # a folder, no permission
+        raise ConfigError(f"cannot read tasks file {path}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"tasks file {path} is not valid TOML: {exc}") from None
     entries = data.get("task")
