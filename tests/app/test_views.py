@@ -67,8 +67,8 @@ def test_confidence_with_gait_probabilities():
     out = confidence(omega, {"velocity": 0.05, "pitch": 0.03}, {"trot": 0.8, "pace": 0.15, "bound": 0.05})
     gait = out["items"][2]
     assert gait["probability"] == 0.8 and gait["certainty"] == 0.8 and gait["level"] == "sure"
-    assert gait["spread"] == "most likely a trot (80 %)"
-    assert out["summary"].endswith("Most likely a trot (80 %).")
+    assert gait["spread"] == "most likely a trot, 80 % (else a pace, 15 %)"  # the learner's words
+    assert out["summary"].endswith("Most likely a trot, 80 % (else a pace, 15 %).")
 
 
 @pytest.mark.parametrize("raw,expected", [

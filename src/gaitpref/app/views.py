@@ -9,8 +9,9 @@ Two pieces of wording live here, so the page only lays them out:
 - how sure the learned result is, per quantity: certainty = 1 - 2u/span, clipped to [0, 1],
   where u is the Laplace standard deviation of that component and span its range (u of half
   the range says nothing: 0; u = 0: 1); >= 0.7 "sure", >= 0.4 "fairly sure", else "unsure".
-  The gait's certainty is its probability where the learner gives one (`gait_probabilities`),
-  else the margin between the two largest gait weights."""
+  The gait's certainty is its probability where the learner gives one (`gait_probabilities`,
+  said in the learner's own words, `describe_gait_belief`: "most likely a trot, 80 % (else a
+  pace, 15 %)"), else the margin between the two largest gait weights."""
 
 from __future__ import annotations
 
@@ -107,7 +108,10 @@ def confidence(omega: Omega, uncertainty: dict, gait_probabilities: dict | None)
     if gait_probabilities:
         prob = float(gait_probabilities.get(gait, 0.0))
         c = prob
-        spread = f"most likely {_article(gait)} ({round(100 * prob)} %)"
+        from gaitpref.preference.posterior import describe_gait_belief  # torch: only when needed
+
+        belief = describe_gait_belief([float(gait_probabilities.get(g, 0.0)) for g in GAITS])
+        spread = belief
     else:
         weights = sorted(((float(w), g) for w, g in zip(omega.gait_weights, GAITS)), reverse=True)
         c = max(0.0, min(1.0, weights[0][0] - weights[1][0]))
@@ -125,7 +129,7 @@ def confidence(omega: Omega, uncertainty: dict, gait_probabilities: dict | None)
             if level in groups]
     summary = ", ".join(said) + "."
     if gait_probabilities:
-        summary += f" Most likely {_article(gait)} ({round(100 * float(gait_probabilities[gait]))} %)."
+        summary += f" {belief[0].upper()}{belief[1:]}."
     return {"items": items, "summary": summary[0].upper() + summary[1:]}
 
 
