@@ -26,14 +26,25 @@ from gaitpref.task.omega import GAITS, Omega
 _GENERATORS: dict[str, object] = {}
 
 
-def _language_generator(backend: str, overrides: dict):
-    """One generator per process: the offline prior's embedder loads once."""
-    key = f"{backend}:{sorted(overrides.items())}"
+def _language_generator(backend: str, overrides: dict, prior: dict | None = None):
+    """One generator per process: the offline prior's embedder loads once. `prior` overrides
+    the offline prior's PriorSettings (e.g. its gait-coverage rule)."""
+    prior = dict(prior or {})
+    key = f"{backend}:{sorted(overrides.items())}:{sorted(prior.items())}"
     if key not in _GENERATORS:
+        from dataclasses import replace
+
         from gaitpref.language.config import LanguageConfig
         from gaitpref.language.factory import make_generator
 
-        _GENERATORS[key] = make_generator(backend, LanguageConfig(**overrides).replace(backend=backend))
+        generator = make_generator(backend, LanguageConfig(**overrides).replace(backend=backend))
+        if prior:
+            if not hasattr(generator, "settings"):
+                from gaitpref.errors import ConfigError
+
+                raise ConfigError(f"prior settings apply to the offline backend only, not {backend!r}")
+            generator.settings = replace(generator.settings, **prior)
+        _GENERATORS[key] = generator
     return _GENERATORS[key]
 
 
@@ -50,6 +61,7 @@ class GroupContext:
     oracle: object  # OracleUser
     learn_config: object  # LearnConfig
     language: object  # the candidate generator
+    refine: dict  # RefineSettings overrides
 
 
 def group_context(task: StudyTask, seed: int, config) -> GroupContext:
@@ -65,7 +77,8 @@ def group_context(task: StudyTask, seed: int, config) -> GroupContext:
         oracle=OracleUser(task.omega, rationality=config.rationality, mistake_rate=config.noise),
         learn_config=LearnConfig(**{"segments": SegmentSpec(k=config.k), "seed": seed,
                                     **dict(config.learn)}),
-        language=_language_generator(config.backend, dict(config.language)))
+        language=_language_generator(config.backend, dict(config.language), dict(config.prior)),
+        refine=dict(config.refine))
 
 
 def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...], config) -> list[dict]:
@@ -135,7 +148,7 @@ def refine_rounds(task: StudyTask, n: int, seed: int, ctx: GroupContext) -> list
     `next_candidates` from round one's fit, ranked with round one's best."""
     from gaitpref.preference.learner import learn, learn_sets
     from gaitpref.preference.ranking import RankedSet
-    from gaitpref.preference.refine import Belief, next_candidates
+    from gaitpref.preference.refine import Belief, RefineSettings, next_candidates
 
     language, oracle, spec, cache, learn_config = ctx.language, ctx.oracle, ctx.spec, ctx.cache, ctx.learn_config
     first = max(2, n // 2)
@@ -149,7 +162,8 @@ def refine_rounds(task: StudyTask, n: int, seed: int, ctx: GroupContext) -> list
     if second < 1:
         return [result]
     proposals = next_candidates(Belief.from_result(result), second,
-                                seed=group_seed(task, n, seed, "refine"))
+                                seed=group_seed(task, n, seed, "refine"),
+                                settings=RefineSettings(**ctx.refine))
     new = [o for o, _ in proposals]
     new_records = cache.rollout_batch(new, spec)
     best = ranking.order[0]

@@ -39,6 +39,8 @@ class StudyConfig:
     cache: Path | None = None  # rollout cache root (`gaitpref.study.rollouts`); None: none
     language: dict = field(default_factory=dict)  # LanguageConfig overrides for the backend
     learn: dict = field(default_factory=dict)  # LearnConfig overrides
+    prior: dict = field(default_factory=dict)  # PriorSettings overrides (offline backend)
+    refine: dict = field(default_factory=dict)  # RefineSettings overrides (lgpl-refine)
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.methods if m not in METHODS]
