@@ -17,6 +17,37 @@ def _int_list(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
 
 
+def _setting(text: str) -> tuple[str, object]:
+    """NAME=VALUE, the value a number where it reads as one."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name.strip(), float(value)
+    except ValueError:
+        return name.strip(), value.strip()
+
+
+def _settings(pairs, cls, flag: str) -> dict:
+    """Overrides for the frozen dataclass cls, each name checked against its fields."""
+    import dataclasses
+
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    out = {}
+    for name, value in pairs or ():
+        if name not in fields:
+            raise ConfigError(f"{flag}: {name!r} is not a setting; expected one of {', '.join(fields)}")
+        default = fields[name].default
+        if isinstance(default, str) != isinstance(value, str) or isinstance(default, tuple):
+            raise ConfigError(f"{flag}: {name} takes a {type(default).__name__}, got {value!r}")
+        out[name] = int(value) if isinstance(default, int) and float(value).is_integer() else value
+    try:
+        cls(**out)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{flag}: {exc}") from None
+    return out
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="paper",
                         help="'paper' (the paper's five, default), 'dev' (the 26-task development "
@@ -37,11 +68,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="keep every rollout under DIR and reuse it (studies at other noise "
                              "levels, or after a change to learning, simulate only what is new; "
                              "about 0.35 MB a rollout)")
+    parser.add_argument("--prior-setting", type=_setting, action="append", metavar="NAME=VALUE",
+                        help="override an offline-prior setting (gaitpref.language.offline."
+                             "PriorSettings), e.g. gait_cover=last for the old candidate rule")
+    parser.add_argument("--refine-setting", type=_setting, action="append", metavar="NAME=VALUE",
+                        help="override a refine setting (gaitpref.preference.refine.RefineSettings), "
+                             "e.g. radius=2")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--no-progress", action="store_true")
 
 
 def run(args: argparse.Namespace) -> int:
+    from gaitpref.language.offline import PriorSettings
+    from gaitpref.preference.refine import RefineSettings
     from gaitpref.study.report import headline, plot_mse, summary_markdown
     from gaitpref.study.runner import StudyConfig, run_study
     from gaitpref.study.tasks import load_tasks
@@ -52,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
     config = StudyConfig(methods=methods, n_values=tuple(args.n), seeds=args.seeds,
                          backend=args.backend, noise=args.noise, rationality=args.rationality,
-                         seconds=args.seconds, jobs=args.jobs, policy=args.policy, cache=args.cache)
+                         seconds=args.seconds, jobs=args.jobs, policy=args.policy, cache=args.cache,
+                         prior=_settings(args.prior_setting, PriorSettings, "--prior-setting"),
+                         refine=_settings(args.refine_setting, RefineSettings, "--refine-setting"))
     from gaitpref.preference.oracle import OracleUser
 
     OracleUser(tasks[0].omega, rationality=config.rationality, mistake_rate=config.noise)  # checks both
