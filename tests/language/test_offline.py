@@ -187,6 +187,11 @@ def test_gait_probes_cover_the_gaits_the_neighbours_leave_possible(prior):
     assert expected and [o.gait for o in probes] == expected
     for o in probes:  # only the gait differs from the best guess
         assert (o.velocity, o.pitch) == (best.velocity, best.pitch) and o.gait != best.gait
+    one = OfflinePrior(library=prior.library, embedder=prior.embedder,
+                       settings=dataclasses.replace(prior.settings, max_gait_probes=1))
+    props_one = one.propose_detailed(text, 4, seed=0)
+    assert [o.gait for o, c in zip(props_one.omegas, props_one.candidates)
+            if c.source == "gait-probe"] == expected[:1]
     old = OfflinePrior(library=prior.library, embedder=prior.embedder,
                        settings=dataclasses.replace(prior.settings, gait_cover="last"))
     assert not any(c.source == "gait-probe" for c in old.propose_detailed(text, 4, seed=0).candidates)

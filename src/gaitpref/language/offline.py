@@ -35,6 +35,7 @@ class PriorSettings:
     # "all" every gait, "last" only makes the last slot another gait when all share one
     gait_cover: str = "plausible"
     min_gait_vote: float = 0.1
+    max_gait_probes: int = 2  # at most this many probes (2: every other gait)
     # probes sit this many neighbourhood sds (similarity-weighted sd of the entries' speed and
     # pitch) from the best guess, on opposite sides, so they also say which way speed and
     # pitch should move; 0 puts them on the guess itself
@@ -143,7 +144,7 @@ class OfflinePrior(ProposeMixin):
         if s.gait_cover == "last" or n < 2:
             return []
         votes = self.gait_votes(near)
-        slots = n - 1 - (1 if n >= 3 else 0)
+        slots = min(s.max_gait_probes, n - 1 - (1 if n >= 3 else 0))
         others = sorted((g for g in GAITS if g != best.gait), key=lambda g: -votes[g])
         if s.gait_cover == "plausible":
             others = [g for g in others if votes[g] >= s.min_gait_vote]
