@@ -72,3 +72,11 @@ def test_belief_prefers_the_learners_gait_probabilities_where_stored():
     assert belief.omega == Omega.make(0.1, -0.05, "pace")
     assert belief.gait_probabilities == pytest.approx((0.2, 0.7, 0.1))
     assert Belief.from_stored(raw, {}, None).omega.gait == "trot"
+
+
+def test_at_most_max_gait_alternatives_other_gaits():
+    belief = _belief(probs=(0.5, 0.3, 0.2))
+    two = [o.gait for o, _ in next_candidates(belief, 5, seed=0)]
+    one = [o.gait for o, _ in next_candidates(belief, 5, seed=0, settings=RefineSettings(max_gait_alternatives=1))]
+    assert two[:3] == ["trot", "pace", "bound"] and two[3:] == ["trot", "trot"]
+    assert one[:2] == ["trot", "pace"] and one[2:] == ["trot"] * 3  # the runner-up only

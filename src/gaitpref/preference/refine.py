@@ -64,6 +64,7 @@ class Belief:
 @dataclass(frozen=True)
 class RefineSettings:
     min_gait_probability: float = 0.05  # a gait this probable gets a candidate of its own
+    max_gait_alternatives: int = 2  # at most this many (1: only the runner-up)
     radius: float = 1.0  # ellipse radii in Laplace sds
     min_velocity_step: float = 0.05  # m/s: closer than this a person cannot tell them apart
     min_pitch_step: float = 0.04  # rad (about 2 degrees)
@@ -84,7 +85,7 @@ def next_candidates(belief: Belief, n: int, seed: int = 0,
     out: list[tuple[Omega, str]] = [(centre, "the learned behaviour")]
     probs = np.asarray(belief.gait_probabilities, dtype=np.float64)
     # keep one slot for velocity and pitch when there are three or more
-    gait_slots = n - 1 - (1 if n >= 3 else 0)
+    gait_slots = min(s.max_gait_alternatives, n - 1 - (1 if n >= 3 else 0))
     for g in np.argsort(-probs, kind="stable"):
         gait = GAITS[int(g)]
         if len(out) - 1 >= gait_slots or gait == centre.gait or probs[g] < s.min_gait_probability:
