@@ -26,12 +26,15 @@ def test_candidates_are_distinct_valid_and_lead_with_the_learned_omega(n):
 def test_uncertain_gaits_get_their_own_candidate_at_the_learned_speed_and_pitch():
     out = [o for o, _ in next_candidates(_belief(probs=(0.55, 0.05, 0.40)), 4, seed=0)]
     assert out[1] == Omega.make(0.2, 0.1, "bound")  # the runner-up, only the gait differs
-    assert sum(o.gait == "pace" for o in out) == 1  # 5 %: still possible
+    assert sum(o.gait == "pace" for o in out) == 0  # 5 %: below min_gait_probability
+    wide = RefineSettings(min_gait_probability=0.05, max_gait_alternatives=2)
+    out = [o for o, _ in next_candidates(_belief(probs=(0.55, 0.05, 0.40)), 4, seed=0, settings=wide)]
+    assert sum(o.gait == "pace" for o in out) == 1
     # a sure gait leaves every slot to velocity and pitch
     sure = [o for o, _ in next_candidates(_belief(probs=(0.98, 0.01, 0.01)), 4, seed=0)]
     assert all(o.gait == "trot" for o in sure)
     # with three or more slots one always explores velocity and pitch
-    spread = [o for o, _ in next_candidates(_belief(probs=(0.4, 0.3, 0.3)), 3, seed=0)]
+    spread = [o for o, _ in next_candidates(_belief(probs=(0.4, 0.3, 0.3)), 3, seed=0, settings=wide)]
     assert sorted(o.gait for o in spread) == ["pace", "trot", "trot"]
 
 
@@ -76,7 +79,7 @@ def test_belief_prefers_the_learners_gait_probabilities_where_stored():
 
 def test_at_most_max_gait_alternatives_other_gaits():
     belief = _belief(probs=(0.5, 0.3, 0.2))
-    two = [o.gait for o, _ in next_candidates(belief, 5, seed=0)]
-    one = [o.gait for o, _ in next_candidates(belief, 5, seed=0, settings=RefineSettings(max_gait_alternatives=1))]
+    two = [o.gait for o, _ in next_candidates(belief, 5, seed=0, settings=RefineSettings(max_gait_alternatives=2))]
+    one = [o.gait for o, _ in next_candidates(belief, 5, seed=0)]  # default: the runner-up only
     assert two[:3] == ["trot", "pace", "bound"] and two[3:] == ["trot", "trot"]
     assert one[:2] == ["trot", "pace"] and one[2:] == ["trot"] * 3  # the runner-up only

@@ -4,9 +4,9 @@ A round is informative where the fit is unsure, so the candidates are placed by 
 believes (`Belief`):
 
 1. the learned omega itself (the person sees what was learned, and ranks it against the rest);
-2. the gaits the fit leaves possible (P(gait) >= `min_gait_probability`, most probable first)
-   at the learned velocity and pitch, so that only the gait differs and the ranking answers
-   the gait question directly;
+2. where the gait is uncertain, the runner-up gait (P(gait) >= `min_gait_probability`; up to
+   `max_gait_alternatives` of the others, most probable first) at the learned velocity and
+   pitch, so that only the gait differs and the ranking answers the gait question directly;
 3. the remaining slots on an ellipse around the learned velocity and pitch with radii
    `radius` x the Laplace sd (clipped to what a person can tell apart and to a sane
    maximum), evenly spaced in angle from a seeded start, reflected back into the task space
@@ -63,8 +63,12 @@ class Belief:
 
 @dataclass(frozen=True)
 class RefineSettings:
-    min_gait_probability: float = 0.05  # a gait this probable gets a candidate of its own
-    max_gait_alternatives: int = 2  # at most this many (1: only the runner-up)
+    # where the gait is uncertain, the runner-up gait gets a slot: a gait this probable gets
+    # a candidate, at most max_gait_alternatives of them (measured on the dev set, n = 8, 2
+    # seeds: 1 at 0.1 against 2 at 0.05 took lgpl-refine's velocity+pitch MSE from 0.0105 to
+    # 0.0080, the slot going to speed and pitch instead)
+    min_gait_probability: float = 0.1
+    max_gait_alternatives: int = 1
     radius: float = 1.0  # ellipse radii in Laplace sds
     min_velocity_step: float = 0.05  # m/s: closer than this a person cannot tell them apart
     min_pitch_step: float = 0.04  # rad (about 2 degrees)
