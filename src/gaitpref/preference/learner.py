@@ -196,19 +196,23 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
     deployed = Omega.make(*np.clip([fits[best].velocity, fits[best].pitch], LOWER[:2], UPPER[:2]).tolist(),
                           GAITS[best])
     raw = Omega.clipped([deployed.velocity, deployed.pitch, *probs])
-    nll = objective.nll(x)
+    with torch.no_grad():
+        nll = energy - objective.prior(x)  # E = nll + prior: no second pass over the data
     returns = trajectory_means(features, torch.as_tensor(deployed.to_array()), config.weights)
     pairs, targets = data.pairs.numpy(), data.targets.numpy()
     strict = targets == 1.0
     accuracy = float(np.mean(returns[pairs[strict, 0]] > returns[pairs[strict, 1]])) if strict.any() else None
-    seg_acc = objective.segment_accuracy(x)
+    # only the deployed row's: one hypothesis' pass instead of all of them
+    seg_acc = Objective(features, data, [gait_of[best_row]], mu,
+                        (config.velocity_prior_sd, config.pitch_prior_sd), config.likelihood,
+                        [tau_of[best_row]], config.weights).segment_accuracy(x[best_row:best_row + 1])
     uncertainty = (fits[best].velocity_sd, fits[best].pitch_sd,
                    *(math.sqrt(max(float(p) * (1 - float(p)), 0.0)) for p in probs))
     return LearnResult(
         omega=raw, deployed=deployed, gait_probabilities=tuple(float(p) for p in probs),
         gait_fits=tuple(fits), temperature_probabilities=tuple(float(p) for p in joint.sum(axis=1)),
         loss=float(energy[best_row]), data_loss=float(nll[best_row]),
-        accuracy=accuracy, segment_accuracy=float(seg_acc[best_row]), uncertainty=uncertainty,
+        accuracy=accuracy, segment_accuracy=float(seg_acc[0]), uncertainty=uncertainty,
         prior_mean=(float(mu[0]), float(mu[1])), gait_prior=tuple(float(p) for p in prior),
         n_rollouts=n, n_pairs=len(pairs), n_comparisons=data.comparisons.count, length=length,
         iterations=found.iterations, evaluations=found.evaluations, converged=found.converged,
