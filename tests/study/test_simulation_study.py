@@ -127,3 +127,22 @@ def test_small_study_runs_resumes_and_summarises(tmp_path):
     rows2 = list(csv.DictReader((out / "results.csv").open()))
     assert len(rows2) == 2 * mtime_rows
     assert rows2[:mtime_rows] == rows
+
+
+def test_report_aggregates_per_seed_task_means_and_states_the_acceptance_ratios():
+    from gaitpref.study.report import acceptance_lines, aggregate
+
+    def row(task, method, n, seed, mse, gait=1.0):
+        return {"task": task, "method": method, "n": n, "seed": seed, "mse_deployed": mse,
+                "gait_correct": gait, "p_true_gait": ""}
+
+    rows = [row("a", "lgpl", 4, 0, 0.1), row("b", "lgpl", 4, 0, 0.3),  # seed 0: mean 0.2
+            row("a", "lgpl", 4, 1, 0.0), row("b", "lgpl", 4, 1, 0.2),  # seed 1: mean 0.1
+            row("a", "top1", 4, 0, 0.4, 0.0), row("b", "top1", 4, 0, 0.2),
+            row("a", "top1", 4, 1, 0.2), row("b", "top1", 4, 1, 0.4)]
+    mean, std, seeds = aggregate(rows, "mse_deployed")[("lgpl", 4)]
+    assert (round(mean, 12), round(std, 12), seeds) == (0.15, 0.05, 2)  # std over seeds, not cells
+    assert aggregate(rows, "p_true_gait") == {}  # empty cells are left out
+    lines = acceptance_lines(rows, (4,))
+    assert "| n = 4: LGPL / top-1, deployed MSE | 0.50 | <= 0.70 |" in lines
+    assert "| n = 4: gait accuracy LGPL vs top-1 | 1.000 vs 0.750 | LGPL >= top-1 |" in lines
