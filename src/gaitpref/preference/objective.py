@@ -142,12 +142,12 @@ class Objective:
 
     # pieces -----------------------------------------------------------------------------------
     def omegas(self, x: torch.Tensor) -> torch.Tensor:
-        """(..., H, 5): each row's velocity and pitch with its hypothesis' one-hot gait."""
-        return torch.cat([x, self._one_hot.expand(x.shape[:-1] + self._one_hot.shape[-1:])], dim=-1)
+        """(H, 5): each row's velocity and pitch with its hypothesis' one-hot gait."""
+        return torch.cat([x, self._one_hot], dim=-1)
 
     def utilities(self, x: torch.Tensor) -> torch.Tensor:
-        """u (..., H, n, S): segment returns over tau under each row's omega (x (..., H, 2))."""
-        per_step = reward(self.features, self.omegas(x)[..., None, :], self.weights)  # (..., H, n, T)
+        """u (H, n, S): segment returns over tau under each row's omega."""
+        per_step = reward(self.features, self.omegas(x)[:, None, :], self.weights)  # (H, n, T)
         return segment_returns(per_step, self.starts, self.k) * self._inv_tau
 
     def prior(self, x: torch.Tensor) -> torch.Tensor:
@@ -159,7 +159,7 @@ class Objective:
 
     # value, gradient, curvature ---------------------------------------------------------------
     def value_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """E (..., H) and dE/dx (..., H, 2) for every row at once (x (..., H, 2))."""
+        """E (H,) and dE/dx (H, 2) for every row at once."""
         x = torch.as_tensor(x, dtype=DTYPE).detach().requires_grad_(True)
         u = self.utilities(x)
         nll, grad_u = self.data.nll(u.detach(), self.likelihood)
@@ -168,13 +168,15 @@ class Objective:
         return nll + prior.detach(), grad
 
     def hessian(self, x: torch.Tensor, step: float = 1e-5) -> torch.Tensor:
-        """d2E/dx2 (H, 2, 2) by central differences of the exact gradient (the four points
-        stacked into one evaluation; exact to about 1e-9 for this smooth, low-dimensional E)."""
+        """d2E/dx2 (H, 2, 2) by central differences of the exact gradient (four batched
+        gradient evaluations; exact to about 1e-9 for this smooth, low-dimensional E)."""
         x = torch.as_tensor(x, dtype=DTYPE).detach()
-        d = x.shape[-1]
-        e = step * torch.eye(d, dtype=DTYPE)[:, None, :]  # (d, 1, d): one column per axis
-        grads = self.value_and_grad(torch.cat([x + e, x - e]))[1]  # (2d, H, d)
-        hess = ((grads[:d] - grads[d:]) / (2 * step)).permute(1, 2, 0)  # (H, d_grad, d_axis)
+        columns = []
+        for c in range(x.shape[-1]):
+            e = torch.zeros_like(x)
+            e[:, c] = step
+            columns.append((self.value_and_grad(x + e)[1] - self.value_and_grad(x - e)[1]) / (2 * step))
+        hess = torch.stack(columns, dim=-1)
         return 0.5 * (hess + hess.transpose(-1, -2))
 
     def segment_accuracy(self, x: torch.Tensor) -> torch.Tensor:
