@@ -4,6 +4,7 @@ Data flows one way: omega -> policy + env -> record -> summary (+ video)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,6 +14,7 @@ import numpy as np
 import torch
 
 from gaitpref.policies.base import Policy, make_policy
+from gaitpref.sim import kinematics as kin
 from gaitpref.sim.record import STEP_KEYS, save_record
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 from gaitpref.task.gaits import gait_margin, gait_match
@@ -32,32 +34,36 @@ class RolloutSpec:
 
 def rollout_batch(omegas: Sequence[Omega], spec: RolloutSpec = RolloutSpec(),
                   policy: Policy | None = None) -> list[dict[str, np.ndarray]]:
-    """Roll out each omega (deployed: the policy sees the one-hot gait) in one batched env."""
+    """Roll out each omega (deployed: the policy sees the one-hot gait) in one batched env.
+    A robot's record ends at the step it fell (or went unstable): the env resets it there."""
     policy = policy or make_policy(spec.policy)
     deployed = np.stack([o.deployed().to_array() for o in omegas])
     n_steps = int(round(spec.seconds / 0.02))
-    env = PupperVecEnv(len(omegas), spec.env, seed=spec.seed)
+    env = PupperVecEnv(len(omegas), dataclasses.replace(spec.env, record=True), seed=spec.seed)
+    n = len(omegas)
+    steps: list[dict[str, np.ndarray]] = []
+    length = np.full(n, n_steps)
+    fell = np.zeros(n, dtype=bool)
+    unstable = np.zeros(n, dtype=bool)
     try:
         env.set_omega(deployed)
         obs, _ = env.reset(seed=spec.seed)
-        steps: list[dict[str, np.ndarray]] = []
-        fell = np.zeros(len(omegas), dtype=bool)
-        unstable = np.zeros(len(omegas), dtype=bool)
-        alive = np.ones(len(omegas), dtype=bool)
-        for _ in range(n_steps):
-            action = policy.act(obs, deployed)
-            obs, _, terminated, _, info = env.step(action)
-            fell |= info["fell"] & alive
-            unstable |= info["unstable"] & alive
+        alive = np.ones(n, dtype=bool)
+        for k in range(n_steps):
+            obs, _, terminated, _, info = env.step(policy.act(obs, deployed))
+            steps.append(info["record"])
+            ended = terminated & alive
+            fell |= info["fell"] & ended
+            unstable |= info["unstable"] & ended
+            length[ended] = k + 1
             alive &= ~terminated
-            steps.append(env.step_record(obs))
             if not alive.any():
                 break
     finally:
         env.close()
     records = []
     for i, omega in enumerate(omegas):
-        rec = {k: np.stack([s[k][i] for s in steps]) for k in STEP_KEYS}
+        rec = {key: np.stack([s[key][i] for s in steps[:length[i]]]) for key in STEP_KEYS}
         rec.update(dt=np.float64(0.02), omega=omega.to_array(), fell=np.bool_(fell[i]),
                    unstable=np.bool_(unstable[i]))
         records.append(rec)
@@ -68,7 +74,7 @@ def summarize(record: dict[str, np.ndarray], omega: Omega | None = None) -> dict
     """Figures a person (and the language re-ranker) reads; `return` is r_omega summed."""
     omega = omega or Omega.from_sequence(record["omega"])
     start = min(int(SETTLE_S / float(record["dt"])), max(len(record["time"]) - 1, 0))
-    settled = {k: record[k][start:] for k in ("time", "forward_velocity", "pitch", "contacts")}
+    settled = {k: record[k][start:] for k in ("time", "forward_velocity", "pitch", "contacts", "base_quat")}
     match = gait_match(settled["contacts"], settled["time"])
     feats = RewardFeatures.from_record(record)
     with torch.no_grad():
@@ -80,12 +86,22 @@ def summarize(record: dict[str, np.ndarray], omega: Omega | None = None) -> dict
         "seconds": float(len(record["time"]) * float(record["dt"])),
         "mean_velocity": float(np.mean(settled["forward_velocity"])),
         "mean_pitch": float(np.mean(settled["pitch"])),
+        "yaw_rate": mean_yaw_rate(settled["base_quat"], settled["time"]),
         "gait_match": match,
         "gait_margin": gait_margin(match, omega.gait),
         "fell": bool(record["fell"]),
         "unstable": bool(record["unstable"]),
         "return": ret,
     }
+
+
+def mean_yaw_rate(base_quat: np.ndarray, time_s: np.ndarray) -> float:
+    """Net heading change over the time it took (rad/s, + = turning left): the drift of a
+    robot told to go straight. The gait's own step-to-step yaw wobble averages out."""
+    if len(time_s) < 2:
+        return 0.0
+    heading = np.unwrap(kin.heading(base_quat))
+    return float((heading[-1] - heading[0]) / (time_s[-1] - time_s[0]))
 
 
 def write_rollout(record: dict[str, np.ndarray], out_dir: Path, video: bool = True,

@@ -1,3 +1,4 @@
+import mujoco
 import numpy as np
 import pytest
 
@@ -7,33 +8,48 @@ from gaitpref.sim.vec_env import OBS_KEYS, EnvConfig, PupperVecEnv, Randomisatio
 
 
 def test_model_figures_match_the_reference():
+    """The robot's figures (pupper-v3.md sections 2-3), read back from the compiled model."""
     m = robot.load_model()
-    assert abs(sum(m.body_mass) - 3.18) < 1e-6
+    assert sum(m.body_mass) == pytest.approx(3.170, abs=1e-6)
     assert m.opt.timestep == 0.004 and m.nu == 12
-    assert np.allclose(m.actuator_gainprm[:, 0], 5.0) and np.allclose(m.actuator_biasprm[:, 2], -0.25)
-    assert np.allclose(m.actuator_forcerange, [[-3, 3]] * 12)
-    assert np.allclose(m.qpos0[7:], robot.DEFAULT_POSE)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER and m.opt.iterations == 2
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and m.opt.impratio == 10
+    assert np.allclose(m.actuator_gainprm[:, 0], 5.0) and np.allclose(m.actuator_biasprm[:, :3], [0, -5, -0.25])
+    assert np.allclose(m.actuator_forcerange, [[-3, 3]] * 12) and m.actuator_forcelimited.all()
+    assert np.allclose(m.dof_armature[6:], 0.0016) and np.allclose(m.dof_damping[6:], 0.01)
+    assert np.allclose(m.dof_frictionloss[6:], 0.125)
+    assert [m.joint(i).name for i in range(1, m.njnt)] == list(robot.JOINT_NAMES)
+    assert [m.actuator(i).name for i in range(m.nu)] == list(robot.JOINT_NAMES)
+    assert [m.actuator_trnid[i, 0] for i in range(m.nu)] == list(range(1, 13))
+    base = m.body(robot.BASE_BODY)
+    assert base.mass[0] == pytest.approx(1.506) and np.allclose(base.ipos, [0.025, 0, 0.015])
+    assert np.allclose(m.keyframe("home").qpos[7:], robot.DEFAULT_POSE)
     lo, hi = robot.joint_limits(m)
-    assert np.allclose(lo[:3], [-1.22, -0.42, -2.79]) and np.allclose(hi[:3], [2.51, 3.14, 0.71])
+    assert np.allclose(lo[:6], [-1.22, -0.42, -2.79, -2.51, -3.14, -0.71])
+    assert np.allclose(hi[:6], [2.51, 3.14, 0.71, 1.22, 0.42, 2.79])
+    # eight leg spheres collide (with each other too); the base box only with the floor
+    spheres = [g for g in range(m.ngeom) if m.geom_contype[g] == 1 and m.geom_bodyid[g] > 0]
+    assert sorted(m.geom_size[spheres, 0].round(5).tolist()) == [0.01995] * 4 + [0.025] * 4
 
 
-def test_step_shapes_reward_and_autoreset():
-    env = PupperVecEnv(4, EnvConfig(episode_seconds=0.2))
+def test_step_shapes_reward_terms_and_same_step_reset():
+    env = PupperVecEnv(4, EnvConfig(episode_seconds=0.2, record=True))
     omega = np.array([[0.2, 0.0, 1, 0, 0]] * 4)
     env.set_omega(omega)
     obs, info = env.reset(seed=0)
     assert set(OBS_KEYS) <= set(obs) and obs["joint_pos"].shape == (4, 12)
     policy = GaitController()
-    truncated = np.zeros(4, bool)
-    for _ in range(10):
+    for _ in range(9):
         obs, rew, terminated, truncated, info = env.step(policy.act(obs, omega))
-        assert rew.shape == (4,) and np.all(np.isfinite(rew))
-    assert truncated.all() and info["final"].all()  # 0.2 s episodes end at step 10
+        assert rew.shape == (4,) and np.all(np.isfinite(rew)) and not truncated.any()
+        assert np.allclose(rew, sum(info["reward_terms"].values()))
+    assert set(info["reward_terms"]) == {"velocity", "pitch", "gait", "action_rate", "torque",
+                                         "body_rate", "heading"}
     obs, rew, terminated, truncated, info = env.step(policy.act(obs, omega))
-    # next-step autoreset: finished robots come back at rest, action ignored, reward 0
-    assert np.allclose(obs["time"], 0.0) and np.allclose(rew, 0.0)
-    assert not terminated.any() and not truncated.any()
-    assert np.allclose(obs["joint_pos"], env.state[:, 8:20])
+    # 0.2 s episodes end at step 10: the same step resets them; the record is the last step's
+    assert truncated.all() and info["done"].all()
+    assert np.allclose(info["record"]["time"], 0.2) and np.allclose(obs["time"], 0.0)
+    assert np.allclose(obs["joint_pos"], env.state[:, 8:20]) and np.allclose(obs["last_action"], robot.DEFAULT_POSE)
     obs, *_ = env.step(policy.act(obs, omega))
     assert np.allclose(obs["time"], 0.02)
     env.close()
@@ -86,7 +102,7 @@ def test_heavier_softer_robot_stands_lower():
     """The randomised parameters reach MuJoCo: standing on the same targets, a heavy robot on
     soft servos sags further than a light one on stiff servos."""
     heights = []
-    for mass, kp in ((0.9, 1.1), (1.2, 0.8)):
+    for mass, kp in ((0.8, 1.2), (1.3, 0.7)):
         env = PupperVecEnv(1, EnvConfig(randomisation=Randomisation(mass_range=(mass, mass), kp_range=(kp, kp)),
                                         init_noise=0.0), seed=0)
         env.reset(seed=0)
@@ -94,7 +110,7 @@ def test_heavier_softer_robot_stands_lower():
             obs, *_ = env.step(robot.DEFAULT_POSE[None])
         heights.append(obs["base_pos"][0, 2])
         env.close()
-    assert heights[1] < heights[0] - 0.005
+    assert heights[1] < heights[0] - 0.003  # 6 mm apart; the joints' friction (0.125 N m) holds some
 
 
 def test_action_latency_holds_the_previous_targets_for_its_physics_steps():

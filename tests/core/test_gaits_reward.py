@@ -31,7 +31,8 @@ def _random_features(rng, T=40):
     return RewardFeatures(
         forward_velocity=t(rng.uniform(-0.5, 0.5, T)), pitch=t(rng.uniform(-0.3, 0.3, T)),
         gait_agreement=t(rng.uniform(0, 1, (T, 3))), action_rate=t(rng.uniform(0, 1, T)),
-        torque=t(rng.uniform(0, 5, T)), body_rate=t(rng.uniform(0, 1, T)))
+        torque=t(rng.uniform(0, 5, T)), body_rate=t(rng.uniform(0, 1, T)),
+        heading_error=t(rng.uniform(-0.3, 0.3, T)))
 
 
 def test_reward_gradient_matches_finite_differences():

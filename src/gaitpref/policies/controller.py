@@ -18,7 +18,7 @@ import numpy as np
 from gaitpref.policies import leg_ik
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
-from gaitpref.task.gaits import PATTERNS
+from gaitpref.task.gaits import PATTERNS, gait_phase
 from gaitpref.task.omega import GAITS
 
 _PATTERN_LIST = [PATTERNS[g] for g in GAITS]
@@ -26,13 +26,15 @@ _CYCLE = np.array([p.cycle_s for p in _PATTERN_LIST])
 _STANCE = np.array([p.stance_ratio for p in _PATTERN_LIST])
 _OFFSETS = np.array([p.offsets for p in _PATTERN_LIST])
 _HIP_X = robot.HIP_POSITIONS[:, 0]
+_HIP_Y = robot.HIP_POSITIONS[:, 1]
+_HIP_R2 = _HIP_X**2 + _HIP_Y**2
 _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    # fields typed `float | tuple` take a float (every gait) or a (trot, pace, bound) tuple,
-    # see _per_gait; height, the speed_* gains, the drive forces and swing_overshoot take either too
+    # every numeric field but ramp_s takes a float (every gait) or a (trot, pace, bound)
+    # tuple, see _per_gait: the gaits load the legs differently
     height: float = 0.125  # nominal foot depth below the hips
     crouch_at_max_pitch: float = 0.02  # lower the body a little at pitch = +0.3 (nose up)
     # and at pitch = -0.3 (nose down): lower hips reach further forward within the hip stop,
@@ -66,6 +68,13 @@ class ControllerConfig:
     # the pace's cycle-to-cycle sideways rocking onto the supporting pair, which spread the
     # touchdowns over several steps at +-0.5 m/s. Sensitive: 0.003-0.004 added falls
     roll_rate_feedback: float | tuple[float, float, float] = (0.0, 0.002, 0.0)
+    # heading hold (omega has no turn: the heading at reset is kept). A turn-rate command
+    # from the heading error, clipped, turns the stance feet's stroke about the body centre
+    # (each stance foot sweeps with -(v + w x r)) and adds a yaw torque through the stance
+    # feet's tangential ground forces (N m per rad/s of turn-rate error)
+    heading_gain: float = 2.0  # rad/s of turn command per rad of heading error
+    max_turn_rate: float = 0.5  # rad/s
+    yaw_torque_gain: float | tuple[float, float, float] = 0.5
     load_compensation: float = 1.5
     stance_width: float = 0.0
     # fraction of the body pitch the feet are kept gravity-vertical for: the hips' forward
@@ -138,16 +147,20 @@ class GaitController:
         if self._speed_i is None or len(self._speed_i) != n:
             self._speed_i = np.zeros(n)
             self._pitch_i = np.zeros(n)
+            self._heading_ref = np.zeros(n)
+            new_episode = np.ones(n, dtype=bool)
         self._speed_i[new_episode] = 0.0
         self._pitch_i[new_episode] = 0.0
+        self._heading_ref[new_episode] = self._heading[new_episode]
 
     def act(self, observation: dict[str, np.ndarray], omega: np.ndarray) -> np.ndarray:
         cfg = self.config
         omega = np.atleast_2d(np.asarray(omega, dtype=np.float64))
         t = np.asarray(observation["time"], dtype=np.float64)
         n = len(t)
-        self._state(n, t < 1e-9)
         quat = observation["base_quat"]
+        self._heading = kin.heading(quat)
+        self._state(n, t < 1e-9)
         gait = np.argmax(omega[:, 2:5], axis=1)
 
         def g(name: str) -> np.ndarray:
@@ -164,54 +177,65 @@ class GaitController:
         roll_meas = kin.roll(quat)
         self._speed_i = np.clip(self._speed_i + g("speed_integral_gain") * (v_cmd - v_meas) * dt * (ramp > 0.5),
                                 -g("speed_integral_limit"), g("speed_integral_limit"))
-        self._pitch_i = np.clip(self._pitch_i + cfg.pitch_integral_gain * (pitch_cmd - pitch_meas) * dt,
+        self._pitch_i = np.clip(self._pitch_i + g("pitch_integral_gain") * (pitch_cmd - pitch_meas) * dt,
                                 -0.15, 0.15)
 
         # phase of each leg in the commanded gait
         cycle = _CYCLE[gait]
         stance_ratio = _STANCE[gait] - g("duty_drop_at_max_speed") * np.abs(v_cmd) / 0.5
-        phase = np.mod((t + cfg.lead_s) / cycle, 1.0)
+        phase = gait_phase(t, gait, g("lead_s"))
         leg_phase = np.mod(phase[:, None] + _OFFSETS[gait], 1.0)  # (N, 4)
         in_stance = leg_phase < stance_ratio[:, None]
         stance_progress = np.clip(leg_phase / stance_ratio[:, None], 0, 1)
         swing_progress = np.clip((leg_phase - stance_ratio[:, None]) / (1 - stance_ratio[:, None]), 0, 1)
 
-        # stride: the foot travels v * stance time backwards while on the ground
+        # heading hold: a turn-rate command from the heading error (wrapped to +-pi)
+        heading_error = np.mod(self._heading - self._heading_ref + np.pi, 2 * np.pi) - np.pi
+        turn_cmd = np.clip(-g("heading_gain") * heading_error, -g("max_turn_rate"), g("max_turn_rate")) * ramp
+        yaw_rate = -np.sum(observation["gravity"] * observation["base_ang_vel"], axis=1)  # world z
+
+        # stride: the foot travels v * stance time backwards while on the ground, and sideways
+        # by the turn (w x r) about the body centre
         v_eff = v_cmd + self._speed_i
-        stride = (v_eff * cycle * stance_ratio)[:, None]
+        stance_time = (cycle * stance_ratio)[:, None]
+        stride = v_eff[:, None] * stance_time - turn_cmd[:, None] * _HIP_Y * stance_time
+        stride_y = turn_cmd[:, None] * _HIP_X * stance_time
         placement = (g("speed_feedback") * (v_meas - v_cmd))[:, None]
         smooth = 0.5 - 0.5 * np.cos(np.pi * swing_progress)
         x_stance = stride / 2 - stride * stance_progress
         x_swing = (-stride / 2 + (stride + placement) * smooth
                    + g("swing_overshoot")[:, None] * stride * np.sin(np.pi * swing_progress))
-        x = np.where(in_stance, x_stance, x_swing) + cfg.foot_offset_x
+        x = np.where(in_stance, x_stance, x_swing) + g("foot_offset_x")[:, None]
+        y_turn = np.where(in_stance, stride_y / 2 - stride_y * stance_progress, -stride_y / 2 + stride_y * smooth)
         # centre the stroke behind the hips when walking forward and ahead of them when walking
         # backward: the body leans into its direction of travel. A forward shift takes
         # forward reach, which a nose-down body lacks (hip stop): fade it out toward -0.3 rad
         shift = -g("stroke_shift_per_speed") * v_cmd
         shift = np.where(shift > 0, shift * np.clip(1.0 + pitch_cmd / 0.3, 0.0, 1.0), shift)
         x = x + shift[:, None]
-        y = np.broadcast_to(cfg.lateral_feedback * v_lat[:, None] + robot.SIDE * cfg.stance_width, (n, 4))
-        support = self._support_centroid(phase + cfg.sway_lead, gait, stance_ratio)  # (N, 2)
-        sway = np.array(cfg.sway)[gait][:, None] * np.clip(t / cfg.ramp_s, 0, 1)[:, None]
+        # the foot's natural place is 18 mm outboard of its hip (the default pose)
+        y = ((g("lateral_feedback") * v_lat)[:, None] + robot.SIDE * (robot.FOOT_OUTBOARD + g("stance_width")[:, None])
+             + y_turn)
+        support = self._support_centroid(phase + g("sway_lead"), gait, stance_ratio)  # (N, 2)
+        sway = (g("sway") * ramp)[:, None]
         x = x - sway * support[:, 0:1]
         y = y - sway * support[:, 1:2]
 
-        lift = np.array(cfg.lift)[gait][:, None] * np.clip(t / (0.5 * cfg.ramp_s), 0, 1)[:, None]
-        crouch = np.where(pitch_cmd < 0, g("crouch_at_max_nose_down"), cfg.crouch_at_max_pitch) * np.abs(pitch_cmd) / 0.3
+        lift = (g("lift") * np.clip(t / (0.5 * cfg.ramp_s), 0, 1))[:, None]
+        crouch = np.where(pitch_cmd < 0, g("crouch_at_max_nose_down"), g("crouch_at_max_pitch")) * np.abs(pitch_cmd) / 0.3
         pitch_target = pitch_cmd + self._pitch_i  # the integral trims steady pitch bias
         # the bound's pitch wave (see ControllerConfig.pitch_wave) and its rate, for the damping
-        wave_arg = 2 * np.pi * (phase - cfg.pitch_wave_peak + 0.25)
+        wave_arg = 2 * np.pi * (phase - g("pitch_wave_peak") + 0.25)
         wave_amp = g("pitch_wave") * ramp
         pitch_target = pitch_target + wave_amp * np.sin(wave_arg)
         wave_rate = wave_amp * 2 * np.pi / cycle * np.cos(wave_arg)
         height = (g("height") - crouch)[:, None] + _HIP_X * np.sin(pitch_target)[:, None]
-        height = height + cfg.pitch_feedback * (pitch_target - pitch_meas)[:, None] * _FRONT
+        height = height + (g("pitch_feedback") * (pitch_target - pitch_meas))[:, None] * _FRONT
         # pitch-rate damping through the same front/rear leg-length difference (the free
         # joint's angular velocity is in the body frame; nose up is -y)
         pitch_rate = -observation["base_ang_vel"][:, 1]
         height = height - (g("pitch_rate_feedback") * (pitch_rate - wave_rate))[:, None] * _FRONT
-        height = height - cfg.roll_feedback * roll_meas[:, None] * robot.SIDE
+        height = height - (g("roll_feedback") * roll_meas)[:, None] * robot.SIDE
         roll_rate = observation["base_ang_vel"][:, 0]  # body x: + = left side rising
         height = height - (g("roll_rate_feedback") * roll_rate)[:, None] * robot.SIDE
         # the lagging servos put the foot down late (0.08 s behind the pattern): finish the
@@ -221,9 +245,9 @@ class GaitController:
 
         # foot targets are world-aligned (gravity-vertical); express them in the base frame
         foot_world = np.stack([x, y, z], axis=-1)  # (N, 4, 3), heading frame
-        rot = self._attitude(roll_meas, cfg.pitch_compensation * pitch_meas)  # (N, 3, 3) heading-frame -> base
+        rot = self._attitude(roll_meas, g("pitch_compensation") * pitch_meas)  # (N, 3, 3) heading-frame -> base
         foot_base = np.einsum("nij,nlj->nli", rot, foot_world)
-        joints, alpha, gamma = leg_ik.foot_ik(foot_base)
+        joints = leg_ik.foot_ik(foot_base)
 
         # load compensation: share the weight among the feet meant to be on the ground
         n_stance = np.maximum(in_stance.sum(axis=1, keepdims=True), 1)
@@ -239,8 +263,15 @@ class GaitController:
         n_rear = np.maximum(rear.sum(axis=1, keepdims=True), 1)
         share = g("rear_push")[:, None] * rear.any(axis=1, keepdims=True)
         force_world[..., 0] = push[:, None] * ((1 - share) * in_stance / n_stance + share * rear / n_rear)
+        # a yaw torque from the turn-rate error, as tangential forces z x r on the stance feet
+        torque_z = g("yaw_torque_gain") * turn_cmd
+        lever2 = np.sum(in_stance * _HIP_R2, axis=1, keepdims=True)
+        tangential = (torque_z[:, None] * in_stance / np.maximum(lever2, 1e-6))
+        force_world[..., 0] += -tangential * _HIP_Y
+        force_world[..., 1] += tangential * _HIP_X
         force_base = np.einsum("nij,nlj->nli", rot, force_world)
-        offsets = leg_ik.load_compensation(alpha, gamma, force_base) * cfg.load_compensation
+        # the soft servos sag under load: lead each target by the torque that holds the load
+        offsets = leg_ik.holding_torques(joints, force_base) / robot.KP * g("load_compensation")[:, None, None]
         # the servos' damping (kd) resists every joint motion: lead the target by kd/kp times
         # the joint speed of the IK targets (backward difference). The difference also carries
         # the change of the attitude/speed feedback terms, a derivative action on them: a clean

@@ -32,8 +32,7 @@ from torch import nn
 
 from gaitpref.errors import ConfigError
 from gaitpref.robot import model as robot
-from gaitpref.task.gaits import PATTERNS
-from gaitpref.task.omega import GAITS
+from gaitpref.task.gaits import gait_phase
 
 FORMAT = "gaitpref-policy/1"
 OBS_LAYOUT: tuple[tuple[str, int], ...] = (
@@ -44,13 +43,9 @@ OBS_DIM = sum(n for _, n in OBS_LAYOUT)
 ACTION_DIM = robot.NUM_JOINTS
 DEFAULT_CHECKPOINT = "learned.pt"
 
-_CYCLES = np.array([PATTERNS[g].cycle_s for g in GAITS])
-
-
 def phase_clock(time_s: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """(N, 2): sin and cos of the commanded (deployed, argmax) gait's phase at `time_s`."""
-    gait = np.argmax(np.atleast_2d(omega)[:, 2:5], axis=1)
-    phase = np.mod(np.asarray(time_s, dtype=np.float64) / _CYCLES[gait], 1.0)
+    phase = gait_phase(time_s, np.argmax(np.atleast_2d(omega)[:, 2:5], axis=1))
     return np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=-1)
 
 

@@ -1,9 +1,18 @@
-"""Analytic inverse kinematics and load compensation for Pupper v3's 3-joint legs (batched).
+"""Pupper v3 leg kinematics, batched: forward kinematics, analytic inverse kinematics and the
+joint torques that hold a foot force, from the robot's own figures (gaitpref.robot.model).
 
-Angles in the leg's sagittal plane: alpha is the thigh's angle from straight down and gamma
-the shank's, both positive when the lower end swings backward. In the default pose
-(foot 0.14 m under the hip) alpha0 = 0.641, gamma0 = -0.615 (knees point back).
-Raw joint angles relate by the side sign s (+1 left, -1 right, whose joints are mirrored).
+Per leg, with s = +1 for a left leg and -1 for a right one, in base axes at the zero pose:
+joint _1 (hip pitch) turns about a1 = (0, s, 0) through the hip, joint _2 (abduction) about
+a2 = (-1, 0, 0) through the hip, after _1, and joint _3 (knee) about a3 = (0, s, 0) through the
+knee, K = (-0.0685, 0, -0.0494) from the hip. The foot centre is F = (0.06231, 0.018 s, -0.06216)
+from the knee. With R(a, q) the rotation by q about a, the foot relative to its hip is
+
+    p = R(a1, q1) R(a2, q2) (K + R(a3, q3) F).
+
+Inverse: with th1 = s q1, th2 = -q2, th3 = s q3 (right-handed angles about +y, +x, +y),
+|p| = |K + Ry(th3) F| fixes th3 (two branches; the knee-back one, th3 = beta - acos(.) = 0.52 at the default
+pose); then the y component of Rx(th2) v, v = K + Ry(th3) F, must equal p_y, which fixes th2
+(the branch through 0), and th1 is the angle about +y from Rx(th2) v to p.
 """
 
 from __future__ import annotations
@@ -12,47 +21,85 @@ import numpy as np
 
 from gaitpref.robot import model as robot
 
-L1, L2 = robot.UPPER_LEG, robot.LOWER_LEG
-_BEND0 = np.arccos((robot.NOMINAL_FOOT_DEPTH**2 - L1**2 - L2**2) / (2 * L1 * L2))
-ALPHA0 = np.arctan2(L2 * np.sin(_BEND0), L1 + L2 * np.cos(_BEND0))
-GAMMA0 = ALPHA0 - _BEND0
-_DEFAULT = robot.DEFAULT_POSE.reshape(4, 3)
-_SIDE = robot.SIDE
-MAX_REACH = L1 + L2 - 1e-3
+_S = robot.SIDE  # (4,)
+_K = robot.KNEE_OFFSET
+_F = robot.foot_offsets()  # (4, 3)
+_K2 = float(_K @ _K)
+_F2 = np.sum(_F * _F, axis=1)  # (4,)
+# K . Ry(th) F = A cos th + B sin th = R cos(th - beta)
+_A = _K[0] * _F[:, 0] + _K[2] * _F[:, 2]
+_B = _K[0] * _F[:, 2] - _K[2] * _F[:, 0]
+_R = np.hypot(_A, _B)
+_BETA = np.arctan2(_B, _A)
+MAX_REACH = np.sqrt(_K2 + _F2 + 2 * _R) - 1e-4
+MIN_REACH = np.sqrt(_K2 + _F2 - 2 * _R) + 0.02
 
 
-def foot_ik(foot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Foot positions (N, 4, 3) relative to each hip, base frame -> raw joint angles (N, 12),
-    and the planar angles alpha, gamma (N, 4) for load compensation."""
-    x, y, z = foot[..., 0], foot[..., 1], foot[..., 2]
-    roll = np.arctan2(y, -z)  # abduction rotation about +x that puts the foot at (y, z)
-    depth = np.sqrt(y * y + z * z)
-    reach = np.clip(np.sqrt(x * x + depth * depth), 0.06, MAX_REACH)
-    bend = np.arccos(np.clip((reach**2 - L1**2 - L2**2) / (2 * L1 * L2), -1.0, 1.0))
-    direction = np.arctan2(-x, depth)
-    alpha = direction + np.arctan2(L2 * np.sin(bend), L1 + L2 * np.cos(bend))
-    gamma = alpha - bend
-    # raw: right legs (s = -1) turn positive about +y, left about -y
-    abduction = _DEFAULT[:, 0] + roll
-    hip = -_SIDE * (alpha - ALPHA0)
-    knee = _DEFAULT[:, 2] + _SIDE * (bend - _BEND0)
-    joints = np.stack([abduction, hip, knee], axis=-1)
-    return joints.reshape(foot.shape[0], 12), alpha, gamma
+def _rot_y(th: np.ndarray) -> np.ndarray:
+    c, s = np.cos(th), np.sin(th)
+    one, zero = np.ones_like(c), np.zeros_like(c)
+    return np.stack([np.stack([c, zero, s], -1), np.stack([zero, one, zero], -1),
+                     np.stack([-s, zero, c], -1)], -2)
 
 
-def load_compensation(alpha: np.ndarray, gamma: np.ndarray, force_base: np.ndarray) -> np.ndarray:
-    """Joint target offsets (N, 4, 3) that cancel the sag of a stance leg pushed by the ground
-    with `force_base` (N, 4, 3) newtons in the base frame, for servos of stiffness KP."""
-    fx, fz = force_base[..., 0], force_base[..., 2]
-    # foot (x, z) = (-L1 sin a - L2 sin g, -L1 cos a - L2 cos g): generalized forces J^T F
-    q_alpha = fx * (-L1 * np.cos(alpha)) + fz * (L1 * np.sin(alpha))
-    q_gamma = fx * (-L2 * np.cos(gamma)) + fz * (L2 * np.sin(gamma))
-    # alpha = alpha0 - s*hip and gamma = alpha - bend with bend = bend0 + s*(knee - knee0), so
-    # d(alpha)/d(hip) = d(gamma)/d(hip) = d(gamma)/d(knee) = -s
-    q_hip = -_SIDE * (q_alpha + q_gamma)
-    q_knee = -_SIDE * q_gamma
-    # the servo must supply -Q: offset the target by -Q / kp
-    offsets = np.zeros(alpha.shape + (3,))
-    offsets[..., 1] = -q_hip / robot.KP
-    offsets[..., 2] = -q_knee / robot.KP
-    return offsets
+def _rot_x(th: np.ndarray) -> np.ndarray:
+    c, s = np.cos(th), np.sin(th)
+    one, zero = np.ones_like(c), np.zeros_like(c)
+    return np.stack([np.stack([one, zero, zero], -1), np.stack([zero, c, -s], -1),
+                     np.stack([zero, s, c], -1)], -2)
+
+
+def _angles(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = np.asarray(joints, dtype=np.float64).reshape(-1, 4, 3)
+    return _S * q[..., 0], -q[..., 1], _S * q[..., 2]
+
+
+def foot_fk(joints: np.ndarray) -> np.ndarray:
+    """Joint angles (N, 12) -> foot centres relative to each hip, base frame (N, 4, 3)."""
+    th1, th2, th3 = _angles(joints)
+    v = _K + np.einsum("nlij,lj->nli", _rot_y(th3), _F)
+    return np.einsum("nlij,nljk,nlk->nli", _rot_y(th1), _rot_x(th2), v)
+
+
+def knee_fk(joints: np.ndarray) -> np.ndarray:
+    """Joint angles (N, 12) -> knee axis points relative to each hip, base frame (N, 4, 3)."""
+    th1, th2, _ = _angles(joints)
+    return np.einsum("nlij,nljk,k->nli", _rot_y(th1), _rot_x(th2), _K)
+
+
+def foot_ik(foot: np.ndarray) -> np.ndarray:
+    """Foot centres relative to each hip, base frame (N, 4, 3) -> joint angles (N, 12).
+    Targets out of reach are pulled onto the reachable shell along the hip-foot line."""
+    p = np.asarray(foot, dtype=np.float64)
+    dist = np.linalg.norm(p, axis=-1)
+    reach = np.clip(dist, MIN_REACH, MAX_REACH)
+    p = p * (reach / np.maximum(dist, 1e-9))[..., None]
+    cos_arg = np.clip((reach**2 - _K2 - _F2) / (2 * _R), -1.0, 1.0)
+    th3 = _BETA - np.arccos(cos_arg)
+    v = _K + np.einsum("nlij,lj->nli", _rot_y(th3), _F)
+    r = np.hypot(v[..., 1], v[..., 2])
+    phi = np.arctan2(v[..., 2], v[..., 1])
+    th2 = -phi - np.arccos(np.clip(p[..., 1] / r, -1.0, 1.0))
+    th2 = np.mod(th2 + np.pi, 2 * np.pi) - np.pi
+    w = np.einsum("nlij,nlj->nli", _rot_x(th2), v)
+    th1 = np.arctan2(w[..., 2] * p[..., 0] - w[..., 0] * p[..., 2], w[..., 0] * p[..., 0] + w[..., 2] * p[..., 2])
+    joints = np.stack([_S * th1, -th2, _S * th3], axis=-1)
+    return joints.reshape(p.shape[0], 12)
+
+
+def holding_torques(joints: np.ndarray, force_base: np.ndarray) -> np.ndarray:
+    """Joint torques (N, 4, 3) the servos must apply so that each leg, at `joints`, holds the
+    ground's force `force_base` (N, 4, 3, newtons on the foot, base frame): tau = -J^T f, with
+    the columns of the foot Jacobian J the joint axes crossed with the lever to the foot."""
+    th1, th2, th3 = _angles(joints)
+    r1, r2 = _rot_y(th1), _rot_x(th2)
+    r12 = np.einsum("nlij,nljk->nlik", r1, r2)
+    foot = foot_fk(joints)
+    knee = np.einsum("nlij,j->nli", r12, _K)
+    side_y = np.zeros((4, 3))
+    side_y[:, 1] = _S
+    axis1 = np.broadcast_to(side_y, foot.shape)
+    axis2 = np.einsum("nlij,j->nli", r1, np.array([-1.0, 0.0, 0.0]))
+    axis3 = np.einsum("nlij,lj->nli", r12, side_y)
+    columns = [np.cross(axis1, foot), np.cross(axis2, foot), np.cross(axis3, foot - knee)]
+    return -np.stack([np.sum(c * force_base, axis=-1) for c in columns], axis=-1)

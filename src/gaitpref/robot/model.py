@@ -1,4 +1,11 @@
-"""The Pupper v3 model: path to the MJCF data file and the figures the controllers need."""
+"""The Pupper v3 model: path to the MJCF data file and the robot's figures that controllers,
+environments and exports need. Every figure is the real robot's (shared/reference/pupper-v3.md,
+sections 1-3); tests/core/test_kinematics.py checks them against the MJCF's own kinematics.
+
+Joint order is the robot's everywhere: legs FR, FL, BR, BL (`LEGS`), per leg _1 hip pitch
+(axis lateral), _2 abduction (axis longitudinal at the zero pose, after _1 in the chain), _3
+knee. Left joints are mirrored (opposite sign for the same motion), except _2 whose axis is -x
+on both sides."""
 
 from __future__ import annotations
 
@@ -8,31 +15,43 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-LEGS = ("FR", "FL", "RR", "RL")
-JOINTS_PER_LEG = ("abduction", "hip", "knee")
-JOINT_NAMES = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
+LEGS = ("front_r", "front_l", "back_r", "back_l")
+LEG_LABELS = ("FR", "FL", "BR", "BL")
+JOINT_NAMES = tuple(f"leg_{leg}_{j}" for leg in LEGS for j in (1, 2, 3))
+FOOT_SITES = tuple(f"leg_{leg}_3_foot_site" for leg in LEGS)
+TOUCH_SENSORS = tuple(f"leg_{leg}_3_touch" for leg in LEGS)
+BASE_BODY = "base_link"
 NUM_JOINTS = len(JOINT_NAMES)
 
-CONTROL_DT = 0.02  # 50 Hz
+CONTROL_DT = 0.02  # 50 Hz, as the robot's training
 PHYSICS_DT = 0.004
 SUBSTEPS = round(CONTROL_DT / PHYSICS_DT)
 
-KP = 5.0
-KD = 0.25
-TORQUE_LIMIT = 3.0
+KP = 5.0  # N m / rad, the policy JSON's kp
+KD = 0.25  # N m s / rad, the policy JSON's kd (an actuator bias term, not joint damping)
+TORQUE_LIMIT = 3.0  # N m
+ACTION_SCALE = 0.75  # rad per unit of the robot policy's tanh output
 
-UPPER_LEG = 0.085
-LOWER_LEG = 0.088
-NOMINAL_FOOT_DEPTH = 0.14  # foot centre below the hip in the default pose
-FOOT_RADIUS = 0.02
-STAND_HEIGHT = 0.16
-# Hip positions (x forward, y left) in the base frame, legs FR, FL, RR, RL.
+# +1 for left legs, -1 for right legs (left joints _1 and _3 are mirrored)
+SIDE = np.array([-1.0, 1.0, -1.0, 1.0])
+DEFAULT_POSE = np.array([0.26, 0.0, -0.52, -0.26, 0.0, 0.52] * 2)
+# hip (joint _1 and _2) origins in the base frame, legs FR, FL, BR, BL
 HIP_POSITIONS = np.array([[0.075, -0.0835, 0.0], [0.075, 0.0835, 0.0],
                           [-0.075, -0.0725, 0.0], [-0.075, 0.0725, 0.0]])
-# +1 for left legs, -1 for right legs: left joints are mirrored (hip and knee axes flipped).
-SIDE = np.array([-1.0, 1.0, -1.0, 1.0])
-DEFAULT_POSE = np.array([[0.26 * -s, 0.0, -0.52 * -s] for s in SIDE]).reshape(-1)
-MASS = 3.18
+# zero pose, base axes: hip to knee axis, and knee to foot centre (y: outboard, -/+ right/left)
+KNEE_OFFSET = np.array([-0.0685, 0.0, -0.0494])
+FOOT_OFFSET_SAGITTAL = np.array([0.06231, 0.0, -0.06216])
+FOOT_OUTBOARD = 0.018
+FOOT_RADIUS = 0.01995
+STAND_HEIGHT = 0.1614  # base origin height in the default pose with the feet just touching
+MASS = 3.17
+
+
+def foot_offsets() -> np.ndarray:
+    """(4, 3) knee-to-foot vectors at the zero pose, base axes."""
+    out = np.tile(FOOT_OFFSET_SAGITTAL, (4, 1))
+    out[:, 1] = SIDE * FOOT_OUTBOARD
+    return out
 
 
 def model_path() -> Path:

@@ -1,15 +1,17 @@
 """A vectorised MuJoCo environment of many Pupper v3 robots, conditioned on omega.
 
 Physics for all robots is stepped in C by `mujoco.rollout` over a thread pool (both cores),
-5 substeps of 4 ms per 50 Hz control step. The API follows Gymnasium's vector-env
-conventions: `reset(seed) -> (obs, info)`, `step(actions) -> (obs, reward, terminated,
-truncated, info)`, with Gymnasium's default "next step" autoreset: a step that ends a robot's
-episode returns its final observation and marks it in `info["final"]`; on the following
-step that robot is reset instead of stepped (its action is ignored, its reward is 0) and
-its first observation is returned. `reset_envs(ids)` resets robots at once instead (for
-learners that want the new episode's observation immediately).
+5 substeps of 4 ms per 50 Hz control step. `reset(seed) -> (obs, info)` and
+`step(actions) -> (obs, reward, terminated, truncated, info)` as in Gymnasium's vector envs,
+with one reset behaviour, rsl-rl's: a robot whose episode ends (a fall, an unstable
+simulation, or the time limit) is reset at the end of that same step, so the returned
+observation is its new episode's first. What the ending step itself looked like is in `info`:
+`info["record"]` (the step's record, with `EnvConfig.record`) is taken before any reset, so a
+recording ends exactly at the fall.
 
-Observations are a dict of arrays with a leading batch axis (see `OBS_KEYS`).
+Observations are a dict of arrays with a leading batch axis (see `OBS_KEYS`). The reward is
+r_omega (gaitpref.task.reward) on the env's own gait clock; `info["reward_terms"]` holds each
+scaled term by name.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ from mujoco import rollout as mj_rollout
 from gaitpref.errors import ConfigError
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
-from gaitpref.task.gaits import GAITS, gait_agreement_features
-from gaitpref.task.reward import RewardFeatures, RewardWeights, reward
+from gaitpref.task.gaits import GAITS
+from gaitpref.task.reward import RewardFeatures, RewardWeights, reward_terms
 
 OBS_KEYS = ("time", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "gravity",
             "joint_pos", "joint_vel", "last_action", "contacts")
@@ -40,10 +42,11 @@ _OWN_CLOCK = {g: 0.0 for g in GAITS}  # the gait patterns' phase is the env's cl
 
 @dataclass(frozen=True)
 class Randomisation:
-    """Domain randomisation, drawn per robot at every reset (facts.md lists the paper's
-    ranges; all off by default): floor friction, whole-robot mass, base centre-of-mass shift
-    (m, x and y, uniform within +-), servo kp and kd scales, and an action latency of up to
-    `max_latency_s` (whole physics steps) during which the previous targets still apply."""
+    """Domain randomisation, drawn per robot at every reset (pupper-v3.md section 6 lists the
+    robot's own training ranges; all off by default): floor friction, whole-robot mass, base
+    centre-of-mass shift (m, x and y, uniform within +-), servo kp and kd scales, and an action
+    latency of up to `max_latency_s` (whole physics steps) during which the previous targets
+    still apply."""
 
     friction_range: tuple[float, float] = (1.0, 1.0)
     mass_range: tuple[float, float] = (1.0, 1.0)
@@ -74,7 +77,7 @@ class Randomisation:
 @dataclass(frozen=True)
 class EnvConfig:
     episode_seconds: float = 20.0
-    fall_height: float = 0.065  # base centre below this: the body is on the ground
+    fall_height: float = 0.065  # base centre below this (m): the body is on the ground
     fall_up_z: float = 0.5  # body up-axis z below this (tilt > 60 degrees) is a fall
     contact_force: float = 1.0  # N on a foot's touch sensor to count as contact
     init_noise: float = 0.02  # rad of joint noise at reset
@@ -82,6 +85,7 @@ class EnvConfig:
     push_speed: float = 0.3  # m/s kick to the base's horizontal velocity
     randomisation: Randomisation = field(default_factory=Randomisation)
     compute_reward: bool = True  # rollouts score afterwards from the record; RL needs it live
+    record: bool = False  # put each step's record (before any reset) in info["record"]
     nthread: int = 0  # 0: $GAITPREF_SIM_THREADS, else 2 (one per core here)
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
 
@@ -89,7 +93,7 @@ class EnvConfig:
 class PupperVecEnv:
     """`num_envs` Pupper v3 robots. Actions are joint position targets (num_envs, 12)."""
 
-    metadata = {"autoreset_mode": "next_step"}
+    metadata = {"autoreset_mode": "same_step"}
 
     def __init__(self, num_envs: int, config: EnvConfig = EnvConfig(), seed: int = 0):
         self.num_envs = int(num_envs)
@@ -112,7 +116,7 @@ class PupperVecEnv:
         self._runner = mj_rollout.Rollout(nthread=nthread)
         self._scratch = mujoco.MjData(base_model)
         self._nstate = mujoco.mj_stateSize(base_model, _STATE_SPEC)
-        self._touch_adr = np.array([base_model.sensor(f"{leg}_touch").adr[0] for leg in robot.LEGS])
+        self._touch_adr = np.array([base_model.sensor(name).adr[0] for name in robot.TOUCH_SENSORS])
         self.lower, self.upper = robot.joint_limits(base_model)
 
         n = self.num_envs
@@ -122,15 +126,15 @@ class PupperVecEnv:
         self.last_action = np.tile(robot.DEFAULT_POSE, (n, 1))
         self.contacts = np.zeros((n, 4))
         self.torque = np.zeros((n, 12))
+        self.heading_ref = np.zeros(n)  # heading at reset: omega asks to keep it
         self._next_push = np.full(n, np.inf)
-        self._pending_reset = np.zeros(n, dtype=bool)
         self._out_state = np.zeros((n, self.substeps, self._nstate))
         self._out_sensor = np.zeros((n, self.substeps, base_model.nsensordata))
 
     # configuration ----------------------------------------------------------------------------
     def _randomise(self, ids: np.ndarray) -> None:
         base, c, rng = self.model, self.config.randomisation, self._rng
-        base_body = base.body("base").id
+        base_body = base.body(robot.BASE_BODY).id
         for i in ids:
             m = self.models[i]
             m.geom_friction[:, 0] = base.geom_friction[:, 0] * rng.uniform(*c.friction_range)
@@ -165,29 +169,27 @@ class PupperVecEnv:
         return self.observe(), {}
 
     def reset_envs(self, ids: np.ndarray) -> None:
+        """Start new episodes for robots `ids`: standing in the default pose (plus joint
+        noise), feet just touching, at rest."""
         if self.randomised:
             self._randomise(ids)
         d = self._scratch
         for i in ids:
             mujoco.mj_resetData(self.model, d)
             d.qpos[7:] = robot.DEFAULT_POSE + self._rng.normal(0, self.config.init_noise, 12)
-            d.qpos[2] = robot.STAND_HEIGHT + 0.003
+            d.qpos[2] = robot.STAND_HEIGHT + 0.002
             mujoco.mj_forward(self.model, d)
             mujoco.mj_getState(self.model, d, self.state[i], _STATE_SPEC)
         self.steps[ids] = 0
         self.last_action[ids] = robot.DEFAULT_POSE
         self.contacts[ids] = 1.0
         self.torque[ids] = 0.0
+        self.heading_ref[ids] = kin.heading(self.state[ids, _QPOS][:, 3:7])
         if self.config.push_interval_s > 0:
             self._next_push[ids] = self._rng.uniform(0.5, 1.0, len(ids)) * self.config.push_interval_s
-        self._pending_reset[ids] = False
 
     # step -------------------------------------------------------------------------------------
     def step(self, actions: np.ndarray):
-        pending = np.flatnonzero(self._pending_reset)
-        if len(pending):
-            self.reset_envs(pending)
-            fresh = self.state[pending].copy()
         actions = np.clip(np.asarray(actions, dtype=np.float64), self.lower, self.upper)
         self._apply_pushes()
         late = np.arange(self.substeps)[None, :, None] < self.latency[:, None, None]
@@ -204,38 +206,30 @@ class PupperVecEnv:
         self.state[:] = np.where(unstable[:, None], self.state, new_state)
         touch = self._out_sensor[:, :, self._touch_adr]
         self.contacts = (np.mean(touch > self.config.contact_force, axis=1) >= 0.5).astype(np.float64)
-        if len(pending):  # robots reset by this step are not stepped: they start from rest
-            self.state[pending] = fresh
-            self.contacts[pending] = 1.0
-            unstable[pending] = False
         q, qd = self.state[:, _QPOS][:, 7:], self.state[:, _QVEL][:, 6:]
         self.torque = np.clip(self.kp * (actions - q) - self.kd * qd,
                               -robot.TORQUE_LIMIT, robot.TORQUE_LIMIT)
-        if len(pending):
-            actions[pending] = robot.DEFAULT_POSE
-            self.torque[pending] = 0.0
-        prev_action = self.last_action.copy()
+        prev_action = self.last_action
         self.last_action = actions
         self.steps += 1
-        self.steps[pending] = 0
 
         obs = self.observe()
-        # the reward's tracking features, also handed to learners in `info` (recording-only
-        # rollouts skip them: the record is scored afterwards)
-        tracking = {}
+        info: dict = {}
+        record = self.step_record(obs) if (self.config.record or self.config.compute_reward) else None
         rew = np.zeros(self.num_envs)
         if self.config.compute_reward:
-            tracking = {"forward_velocity": kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"]),
-                        "pitch": kin.pitch(obs["base_quat"]),
-                        "gait_agreement": gait_agreement_features(obs["contacts"], obs["time"], _OWN_CLOCK)}
-            rew = self._reward(obs, actions, prev_action, **tracking)
+            rew = self._reward(record, prev_action, info)
         fell = self.fallen(obs)
         terminated = fell | unstable
         truncated = (self.steps >= self.max_steps) & ~terminated
-        rew[pending] = 0.0
         done = terminated | truncated
-        info = {"fell": fell, "unstable": unstable, "final": done, **tracking}
-        self._pending_reset |= done
+        info.update(fell=fell, unstable=unstable, done=done)
+        if self.config.record:
+            info["record"] = record
+        ids = np.flatnonzero(done)
+        if len(ids):
+            self.reset_envs(ids)
+            obs = self.observe()
         return obs, rew, terminated, truncated, info
 
     def _apply_pushes(self) -> None:
@@ -283,20 +277,17 @@ class PupperVecEnv:
             "action": self.last_action.copy(), "torque": self.torque.copy(),
         }
 
-    def _reward(self, obs, actions, prev_action, forward_velocity, pitch, gait_agreement) -> np.ndarray:
-        """r_omega for this step, with each gait's pattern on the env's own clock (shift 0)."""
-        ang = obs["base_ang_vel"]
-        feats = RewardFeatures(
-            forward_velocity=torch.as_tensor(forward_velocity)[:, None],
-            pitch=torch.as_tensor(pitch)[:, None],
-            gait_agreement=torch.as_tensor(gait_agreement)[:, None, :],
-            action_rate=torch.as_tensor(np.sum((actions - prev_action) ** 2, axis=1))[:, None],
-            torque=torch.as_tensor(np.sum(self.torque ** 2, axis=1))[:, None],
-            body_rate=torch.as_tensor(ang[:, 0] ** 2 + ang[:, 2] ** 2)[:, None],
-        )
+    def _reward(self, record: dict[str, np.ndarray], prev_action: np.ndarray, info: dict) -> np.ndarray:
+        """r_omega for this step, each gait's pattern on the env's own clock (shift 0); the
+        step's features and scaled terms go into `info` for learners and logging."""
+        step = {k: v[:, None] for k, v in record.items()}  # a one-step trajectory per robot
+        feats = RewardFeatures.from_record(step, _OWN_CLOCK, prev_action=prev_action[:, None],
+                                           heading_ref=self.heading_ref)
         with torch.no_grad():
-            r = reward(feats, torch.as_tensor(self.omega), self.config.reward_weights)
-        return r[:, 0].numpy()
+            terms = reward_terms(feats, torch.as_tensor(self.omega), self.config.reward_weights)
+        info["features"] = feats
+        info["reward_terms"] = {k: v[:, 0].numpy() for k, v in terms.items()}
+        return sum(info["reward_terms"].values())
 
     def close(self) -> None:
         self._runner.close()

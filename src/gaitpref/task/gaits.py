@@ -29,7 +29,7 @@ class GaitPattern:
         return (leg_phase < self.stance_ratio).astype(np.float64)
 
     def phase_at(self, time_s: np.ndarray) -> np.ndarray:
-        return np.mod(np.asarray(time_s, dtype=np.float64) / self.cycle_s, 1.0)
+        return gait_phase(time_s, GAITS.index(self.name))
 
 
 PATTERNS: dict[str, GaitPattern] = {
@@ -41,6 +41,15 @@ PATTERNS: dict[str, GaitPattern] = {
     "bound": GaitPattern("bound", 0.30, 0.55, (0.0, 0.0, 0.5, 0.5)),
 }
 assert tuple(PATTERNS) == GAITS
+CYCLES = np.array([PATTERNS[g].cycle_s for g in GAITS])
+
+
+def gait_phase(time_s: np.ndarray, gait_index: np.ndarray | int, lead_s: np.ndarray | float = 0.0) -> np.ndarray:
+    """The gait clock, in cycles in [0, 1): (time + lead) / cycle mod 1, the cycle of gait
+    `gait_index` (0 trot, 1 pace, 2 bound). The one definition of a gait's phase: the reward's
+    patterns, the controller's feet and the policies' clocks all read it."""
+    t = np.asarray(time_s, dtype=np.float64) + lead_s
+    return np.mod(t / CYCLES[gait_index], 1.0)
 
 PHASE_SHIFTS = np.linspace(0.0, 1.0, 36, endpoint=False)
 

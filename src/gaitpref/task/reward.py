@@ -1,28 +1,48 @@
 """The reward r_omega(s, a) = sum_j alpha_j phi_j(s, a, omega_j).
 
 One differentiable implementation (PyTorch), used by the RL environment, the oracle and
-preference learning. It reads per-step features recorded from a rollout
-(`RewardFeatures`), so it can be evaluated for any omega after the fact.
+preference learning. It reads per-step features of a rollout (`RewardFeatures`, built in one
+place: `RewardFeatures.from_record`, from a recorded trajectory or from the environment's
+step), so it can be evaluated for any omega after the fact.
+
+Each term phi_j is a small named function in `TERMS`; its scale alpha_j is the field of the
+same name in `RewardWeights`, and `reward_terms` returns every scaled term by name (training
+logs them as reward/<name>). With v the forward velocity along the heading, theta the pitch
+(+ nose up), c_g in [0, 1] the agreement of the feet's contacts with gait g's pattern, a the
+joint targets, tau the joint torques, w the body rates and psi the heading:
+
+    velocity     -(v - omega_v)^2                 pitch       -(theta - omega_pitch)^2
+    gait         sum_g omega_g c_g                action_rate -|a_t - a_{t-1}|^2
+    torque       -|tau|^2                         body_rate   -(w_roll^2 + w_yaw^2)
+    heading      -(psi - psi_0)^2, psi_0 the heading at the start (omega asks for no turn)
+
+Only the first three depend on omega, linearly in the gait weights and quadratically in
+velocity and pitch.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Callable
 
 import numpy as np
 import torch
 
+from gaitpref.sim import kinematics as kin
 from gaitpref.task.gaits import gait_agreement_features
 
 
 @dataclass(frozen=True)
 class RewardWeights:
+    """Scale alpha_j of each term (see the module docstring), per 50 Hz step."""
+
     velocity: float = 4.0  # 0.5 m/s error costs 1 per step
     pitch: float = 11.0  # 0.3 rad error costs 1 per step
-    gait: float = 2.0  # the gait term: weighted up so few rankings can still decide the gait
+    gait: float = 2.0  # weighted up so few rankings can still decide the gait
     action_rate: float = 0.02
     torque: float = 0.002
     body_rate: float = 0.01  # roll and yaw rates: wobble
+    heading: float = 1.0  # 0.17 rad (10 degrees) off course costs 0.03 per step
 
 
 @dataclass
@@ -32,17 +52,29 @@ class RewardFeatures:
     forward_velocity: torch.Tensor  # (..., T) m/s along the heading
     pitch: torch.Tensor  # (..., T) rad, + = nose up
     gait_agreement: torch.Tensor  # (..., T, 3) trot, pace, bound in [0, 1]
-    action_rate: torch.Tensor  # (..., T) sum of squared action changes
-    torque: torch.Tensor  # (..., T) sum of squared joint torques
-    body_rate: torch.Tensor  # (..., T) roll^2 + yaw^2 rate
+    action_rate: torch.Tensor  # (..., T) sum of squared joint-target changes, rad^2
+    torque: torch.Tensor  # (..., T) sum of squared joint torques, (N m)^2
+    body_rate: torch.Tensor  # (..., T) roll^2 + yaw^2 rate, (rad/s)^2
+    heading_error: torch.Tensor  # (..., T) rad from the starting heading, wrapped to +-pi
 
     @classmethod
     def from_record(cls, record: dict[str, np.ndarray], gait_shifts: dict[str, float] | None = None,
+                    prev_action: np.ndarray | None = None, heading_ref: np.ndarray | None = None,
                     dtype: torch.dtype = torch.float64) -> "RewardFeatures":
-        """Build from a trajectory record (see `gaitpref.sim.record`)."""
+        """From a trajectory record (see `gaitpref.sim.record`), arrays (..., T, ...).
+
+        A whole recording scores each gait at its best phase shift and takes the previous
+        action and the reference heading from its own first step; the environment passes
+        its steps (T = 1) with the gait patterns on its own clock (`gait_shifts` all 0), the
+        targets before the step and the heading at reset."""
         actions = np.asarray(record["action"], dtype=np.float64)
-        prev = np.concatenate([actions[:1], actions[:-1]], axis=0)
+        if prev_action is None:
+            prev = np.concatenate([actions[..., :1, :], actions[..., :-1, :]], axis=-2)
+        else:
+            prev = np.asarray(prev_action, dtype=np.float64).reshape(actions.shape)
         ang = np.asarray(record["base_ang_vel"], dtype=np.float64)
+        heading = kin.heading(np.asarray(record["base_quat"], dtype=np.float64))
+        ref = heading[..., :1] if heading_ref is None else np.asarray(heading_ref, dtype=np.float64)[..., None]
         agreement = gait_agreement_features(record["contacts"], record["time"], gait_shifts)
         as_t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64), dtype=dtype)  # noqa: E731
         return cls(
@@ -52,6 +84,7 @@ class RewardFeatures:
             action_rate=as_t(np.sum((actions - prev) ** 2, axis=-1)),
             torque=as_t(np.sum(np.asarray(record["torque"], dtype=np.float64) ** 2, axis=-1)),
             body_rate=as_t(ang[..., 0] ** 2 + ang[..., 2] ** 2),
+            heading_error=as_t(np.mod(heading - ref + np.pi, 2 * np.pi) - np.pi),
         )
 
     @classmethod
@@ -63,19 +96,54 @@ class RewardFeatures:
         return int(self.forward_velocity.shape[-1])
 
 
+# the terms phi_j(features, omega (..., 1, 5)) -> (..., T) --------------------------------------
+def velocity(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
+    return -(f.forward_velocity - omega[..., 0]) ** 2
+
+
+def pitch(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
+    return -(f.pitch - omega[..., 1]) ** 2
+
+
+def gait(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
+    return torch.sum(f.gait_agreement * omega[..., 2:5], dim=-1)
+
+
+def action_rate(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
+    return -f.action_rate
+
+
+def torque(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
+    return -f.torque
+
+
+def body_rate(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
+    return -f.body_rate
+
+
+def heading(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
+    return -f.heading_error ** 2
+
+
+TERMS: dict[str, Callable[[RewardFeatures, torch.Tensor], torch.Tensor]] = {
+    "velocity": velocity, "pitch": pitch, "gait": gait, "action_rate": action_rate,
+    "torque": torque, "body_rate": body_rate, "heading": heading,
+}
+assert set(TERMS) == {f.name for f in fields(RewardWeights)}
+
+
+def reward_terms(features: RewardFeatures, omega: torch.Tensor,
+                 weights: RewardWeights = RewardWeights()) -> dict[str, torch.Tensor]:
+    """Each scaled term alpha_j phi_j, (..., T), by name; omega is (..., 5)."""
+    omega = torch.as_tensor(omega, dtype=features.forward_velocity.dtype)[..., None, :]
+    return {name: getattr(weights, name) * term(features, omega) for name, term in TERMS.items()
+            if getattr(weights, name)}
+
+
 def reward(features: RewardFeatures, omega: torch.Tensor,
            weights: RewardWeights = RewardWeights()) -> torch.Tensor:
     """Per-step reward (..., T) for omega (..., 5); differentiable in omega."""
-    omega = torch.as_tensor(omega, dtype=features.forward_velocity.dtype)
-    v_target = omega[..., 0:1]
-    pitch_target = omega[..., 1:2]
-    gait_w = omega[..., 2:5]
-    tracking = (-weights.velocity * (features.forward_velocity - v_target) ** 2
-                - weights.pitch * (features.pitch - pitch_target) ** 2)
-    gait = weights.gait * torch.sum(features.gait_agreement * gait_w.unsqueeze(-2), dim=-1)
-    regularizer = (weights.action_rate * features.action_rate + weights.torque * features.torque
-                   + weights.body_rate * features.body_rate)
-    return tracking + gait - regularizer
+    return sum(reward_terms(features, omega, weights).values())
 
 
 def trajectory_return(features: RewardFeatures, omega: torch.Tensor,

@@ -119,23 +119,27 @@ class PupperRslEnv(_RslVecEnv):
         obs, rew, terminated, truncated, info = self.env.step(targets)
         e = self.config.env
         clipped = np.clip(u, -self.config.policy.action_clip, self.config.policy.action_clip)
-        total = rew - e.residual_penalty * np.sum(clipped ** 2, axis=1) - e.fall_penalty * terminated
-        v, pitch = info["forward_velocity"], info["pitch"]
+        feats = info["features"]
+        v, pitch = feats.forward_velocity[:, 0].numpy(), feats.pitch[:, 0].numpy()
+        terms = dict(info["reward_terms"])
+        terms["residual"] = -e.residual_penalty * np.sum(clipped ** 2, axis=1)
+        terms["fall"] = -e.fall_penalty * terminated
         if e.velocity_bonus:
-            total = total + e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
-        commanded = info["gait_agreement"][np.arange(self.num_envs), np.argmax(self.omega[:, 2:5], axis=1)]
+            terms["velocity_bonus"] = e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
+        commanded = feats.gait_agreement[:, 0].numpy()[np.arange(self.num_envs), np.argmax(self.omega[:, 2:5], axis=1)]
         if e.gait_bonus:
-            total = total + e.gait_bonus * commanded
-        self.stats.add(v, pitch, commanded, self.omega, self.env.steps, rew, terminated, truncated)
-
+            terms["gait_bonus"] = e.gait_bonus * commanded
+        total = sum(terms.values())
         done = terminated | truncated
+        self.stats.add(v, pitch, commanded, self.omega, self.env.steps, total, terminated, truncated,
+                       terms, done)
+
         ids = np.flatnonzero(done)
-        if len(ids):
-            self.env.reset_envs(ids)  # reset now: the returned obs starts the new episode
+        if len(ids):  # the env has reset them: their new episodes get new omegas
             self.omega[ids] = self.sample_omega(len(ids))
             self.env.set_omega(self.omega[ids], ids)
         self._resample_mid_episode()
-        self._obs = self.env.observe() if len(ids) else obs
+        self._obs = obs
         self.episode_length_buf = torch.from_numpy(self.env.steps.copy())
         extras = {"time_outs": torch.from_numpy(truncated.astype(np.float32))}
         return (self._observations(), torch.from_numpy((total * e.reward_scale).astype(np.float32)),
@@ -146,8 +150,9 @@ class PupperRslEnv(_RslVecEnv):
 
 
 class EpisodeStats:
-    """Running tracking figures between `pop()` calls: velocity and pitch errors and the
-    commanded gait's contact agreement (settled steps only), falls per finished episode."""
+    """Running figures between `pop()` calls: velocity and pitch errors and the commanded
+    gait's contact agreement (settled steps only), falls per finished episode, and each reward
+    term's mean per step (reward/<name>)."""
 
     def __init__(self):
         self.clear()
@@ -156,11 +161,16 @@ class EpisodeStats:
         self.n = 0
         self.vel_err = self.pitch_err = self.gait = self.reward = 0.0
         self.falls = self.episodes = 0
+        self.terms: dict[str, float] = {}
 
-    def add(self, v, pitch, gait_agreement, omega, steps, reward, terminated, truncated) -> None:
-        """One step's forward velocity, pitch and commanded-gait agreement, (num_envs,) each."""
-        settled = steps >= SETTLE_STEPS
+    def add(self, v, pitch, gait_agreement, omega, steps, reward, terminated, truncated,
+            terms: dict[str, np.ndarray], done: np.ndarray) -> None:
+        """One step's forward velocity, pitch and commanded-gait agreement, (num_envs,) each.
+        `steps` counts each robot's steps in its episode; 0 where the step ended it (reset)."""
+        settled = (steps >= SETTLE_STEPS) & ~done
         self.reward += float(np.sum(reward))
+        for name, value in terms.items():
+            self.terms[name] = self.terms.get(name, 0.0) + float(np.sum(value))
         self.falls += int(np.sum(terminated))
         self.episodes += int(np.sum(terminated | truncated))
         if not settled.any():
@@ -173,8 +183,10 @@ class EpisodeStats:
 
     def pop(self, env_steps: int) -> dict[str, float]:
         n = max(self.n, 1)
-        out = {"reward_per_step": self.reward / max(env_steps, 1), "vel_err": self.vel_err / n,
+        per_step = 1.0 / max(env_steps, 1)
+        out = {"reward_per_step": self.reward * per_step, "vel_err": self.vel_err / n,
                "pitch_err": self.pitch_err / n, "gait_match": self.gait / n,
                "falls_per_episode": self.falls / max(self.episodes, 1), "episodes": float(self.episodes)}
+        out.update({f"reward/{name}": value * per_step for name, value in self.terms.items()})
         self.clear()
         return out

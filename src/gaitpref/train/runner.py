@@ -179,6 +179,9 @@ class Trainer:
         groups = {"reward_per_step": "train", "vel_err": "track", "pitch_err": "track",
                   "gait_match": "track", "falls_per_episode": "track"}
         for k, v in figures.items():
+            if k.startswith("reward/"):  # each reward term by name
+                self.writer.add_scalar(k, v, self.steps)
+                continue
             group = groups.get(k, "loss" if k.startswith("loss_") else "perf")
             self.writer.add_scalar(f"{group}/{k}", v, self.steps)
 

@@ -1,0 +1,150 @@
+"""Tune the gait controller's per-gait settings on the contract with CMA-ES (the `cma` package:
+`pip install cma`; a tool for developers, not a dependency of gaitpref).
+
+usage: tune_controller.py GAIT PARAM[,PARAM...] [--gens N] [--pop N] [--reps N] [--sigma F]
+                          [--start FILE.json] [--out FILE.json]
+
+Each candidate setting is scored on the gait's contract grid (gaitpref.policies.contract),
+every cell `--reps` times with its own initial-pose noise, all candidates in one batched
+environment. The score is a sum of hinge deficits that asks for 0.03 of margin on every
+threshold (velocity, pitch, contact agreement, agreement margin), a heading drift of at most
+0.015 rad/s, and no falls (10 each); bound also scores the policy grid's faster, steeper cells
+for falls and rough tracking, since the learned policy is taught from this controller there.
+Prints the best setting per generation; --out writes it as JSON ControllerConfig overrides
+(tuple fields with only this gait's entry changed)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+
+import numpy as np
+
+from gaitpref.policies.contract import GRIDS, MIN_MARGIN, PITCH_TOLERANCE, grid_omegas, velocity_tolerance
+from gaitpref.policies.controller import ControllerConfig, GaitController
+from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
+from gaitpref.task.omega import GAITS, Omega
+
+MARGIN = 0.03
+YAW_LIMIT = 0.015
+EXTRA_VELOCITIES = (-0.5, -0.25, 0.0, 0.25, 0.5)
+EXTRA_PITCHES = (-0.3, 0.0, 0.3)
+
+
+class GroupedController:
+    """One GaitController per candidate over consecutive slices of a batch."""
+
+    name = "grouped"
+
+    def __init__(self, configs: list[ControllerConfig], group_size: int):
+        self.controllers = [GaitController(c) for c in configs]
+        self.size = group_size
+
+    def act(self, observation, omega):
+        out = []
+        for i, ctrl in enumerate(self.controllers):
+            sl = slice(i * self.size, (i + 1) * self.size)
+            out.append(ctrl.act({k: v[sl] for k, v in observation.items()}, omega[sl]))
+        return np.concatenate(out)
+
+
+def cells(gait: str) -> list[tuple[Omega, bool]]:
+    """(omega, in_contract) for the contract grid and, for bound, the policy grid's rest."""
+    contract = [(o, True) for o in grid_omegas(gait)]
+    if gait != "bound":
+        return contract
+    inside = {(o.velocity, o.pitch) for o, _ in contract}
+    extra = [(Omega.make(v, p, gait), False) for v in EXTRA_VELOCITIES for p in EXTRA_PITCHES
+             if (v, p) not in inside]
+    return contract + extra
+
+
+def deficit(omega: Omega, s: dict, in_contract: bool) -> float:
+    gait = omega.gait
+    if s["fell"]:
+        return 10.0
+    dv = abs(s["mean_velocity"] - omega.velocity)
+    dp = abs(s["mean_pitch"] - omega.pitch)
+    yaw = max(0.0, abs(s["yaw_rate"]) - YAW_LIMIT) / YAW_LIMIT
+    if not in_contract:  # rough tracking and the gait recognisable
+        return 0.3 * (max(0.0, dv - 0.15) / 0.05 + max(0.0, dp - 0.08) / 0.03
+                      + max(0.0, 0.1 - s["gait_margin"]) / 0.03 + yaw)
+    floor = GRIDS[gait][2]
+    return (max(0.0, dv - (velocity_tolerance(gait, omega.velocity) - MARGIN)) / MARGIN
+            + max(0.0, dp - (PITCH_TOLERANCE - MARGIN)) / MARGIN
+            + max(0.0, floor + MARGIN - s["gait_match"][gait]) / MARGIN
+            + max(0.0, MIN_MARGIN + MARGIN - s["gait_margin"]) / MARGIN + yaw)
+
+
+def with_values(base: ControllerConfig, gait: str, names: list[str], values) -> ControllerConfig:
+    gi = GAITS.index(gait)
+    changes = {}
+    for name, value in zip(names, values):
+        current = getattr(base, name)
+        per_gait = list(current) if isinstance(current, tuple) else [float(current)] * 3
+        per_gait[gi] = float(value)
+        changes[name] = tuple(per_gait)
+    return dataclasses.replace(base, **changes)
+
+
+def score(configs: list[ControllerConfig], gait: str, reps: int, seed: int) -> list[float]:
+    grid = cells(gait)
+    omegas = [o for o, _ in grid for _ in range(reps)] * len(configs)
+    records = rollout_batch(omegas, RolloutSpec(seconds=10.0, seed=seed),
+                            policy=GroupedController(configs, len(grid) * reps))
+    per = len(grid) * reps
+    out = []
+    for c in range(len(configs)):
+        total = 0.0
+        for j, rec in enumerate(records[c * per:(c + 1) * per]):
+            omega, in_contract = grid[j // reps]
+            total += deficit(omega, summarize(rec, omega), in_contract)
+        out.append(total / reps)
+    return out
+
+
+def main() -> int:
+    import cma
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("gait", choices=GAITS)
+    ap.add_argument("params")
+    ap.add_argument("--gens", type=int, default=30)
+    ap.add_argument("--pop", type=int, default=10)
+    ap.add_argument("--reps", type=int, default=2)
+    ap.add_argument("--sigma", type=float, default=0.3, help="initial step, as a fraction of each value")
+    ap.add_argument("--start", help="JSON ControllerConfig overrides to start from")
+    ap.add_argument("--out")
+    args = ap.parse_args()
+    overrides = json.load(open(args.start)) if args.start else {}
+    base = ControllerConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
+    names = args.params.split(",")
+    gi = GAITS.index(args.gait)
+    x0 = np.array([float(np.asarray(getattr(base, n), dtype=float).reshape(-1)[gi if np.ndim(getattr(base, n)) else 0])
+                   for n in names])
+    scale = np.maximum(np.abs(x0), 0.02)  # search in units of each value's size
+    es = cma.CMAEvolutionStrategy(np.zeros(len(names)), args.sigma, {"popsize": args.pop, "seed": 1, "verbose": -9})
+    best = (score([base], args.gait, args.reps, 0)[0], x0)
+    print(f"start score {best[0]:.3f} {dict(zip(names, np.round(x0, 4).tolist()))}", flush=True)
+    for gen in range(args.gens):
+        t0 = time.time()
+        zs = es.ask()
+        configs = [with_values(base, args.gait, names, x0 + scale * z) for z in zs]
+        scores = score(configs, args.gait, args.reps, gen + 1)
+        es.tell(zs, scores)
+        i = int(np.argmin(scores))
+        if scores[i] < best[0]:
+            best = (scores[i], x0 + scale * zs[i])
+        print(f"gen {gen:3d} min {min(scores):.3f} median {np.median(scores):.3f} best {best[0]:.3f} "
+              f"{dict(zip(names, np.round(best[1], 4).tolist()))} {time.time() - t0:.0f}s", flush=True)
+        if args.out:
+            cfg = with_values(base, args.gait, names, best[1])
+            json.dump({**overrides, **{n: list(getattr(cfg, n)) for n in names}}, open(args.out, "w"), indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
