@@ -1,0 +1,162 @@
+"""Gait policies in the Pupper v3 robot's own format: what its `neural_controller` runs.
+
+The robot's contract (shared/reference/pupper-v3.md sections 4-5): each policy tick it builds
+a 36-float frame
+
+    base angular velocity, body frame (3) | gravity in the body frame R^T (0, 0, -1) (3) |
+    command vx, vy, yaw rate (3) | desired world z in the body frame (3) |
+    joint angles - default pose (12) | last action u (12)
+
+stacks the newest H frames first (36 H floats), runs a dense network whose last layer is tanh,
+and sends joint targets clamp(default + 0.75 u, lower, upper) to servos of kp 5, kd 0.25.
+omega reaches it through the robot's channels: velocity as `/cmd_vel` linear x, pitch p as the
+`/cmd_pose` orientation that rotates about body +y by -p (so the desired-up slot holds
+(sin p, 0, cos p); + p = nose up), and the gait as which of three controllers runs.
+
+`PupperNet` is one network for all three gaits: it reads the 36 H frame history plus the
+gait as a one-hot (3) and outputs tanh(.) (12). Exported for gait g, the one-hot folds into
+the first layer's bias (and the input normalisation into its weights), which gives exactly
+the robot's network, 36 H inputs, for that gait (gaitpref.train.export). `PupperPolicy` runs
+it in simulation through the `Policy` interface, building the frames as the robot does.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from gaitpref.errors import ConfigError
+from gaitpref.robot import model as robot
+
+FRAME = 36
+GAIT_INPUTS = 3
+DEFAULT_HISTORY = 4  # the robot's published policy uses 4 frames
+
+
+def desired_up(pitch: np.ndarray) -> np.ndarray:
+    """(N, 3): world z seen from a body pitched nose-up by `pitch` (the /cmd_pose slot)."""
+    pitch = np.asarray(pitch, dtype=np.float64)
+    return np.stack([np.sin(pitch), np.zeros_like(pitch), np.cos(pitch)], axis=-1)
+
+
+def robot_frames(observation: dict[str, np.ndarray], omega: np.ndarray, last_u: np.ndarray) -> np.ndarray:
+    """The robot's 36-float frame (N, 36) from the env's observation dict, omega (N, 5) and the
+    previous raw network output u (N, 12)."""
+    omega = np.atleast_2d(np.asarray(omega, dtype=np.float64))
+    n = len(omega)
+    command = np.zeros((n, 3))
+    command[:, 0] = omega[:, 0]
+    return np.concatenate([observation["base_ang_vel"], observation["gravity"], command,
+                           desired_up(omega[:, 1]), observation["joint_pos"] - robot.DEFAULT_POSE,
+                           last_u], axis=1)
+
+
+def empty_history(n: int, history: int) -> np.ndarray:
+    """The robot's initial buffer (N, H, 36): zeros but gravity z = -1 in every frame."""
+    out = np.zeros((n, history, FRAME))
+    out[:, :, 5] = -1.0
+    return out
+
+
+def push_frame(buffer: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Newest frame first; the oldest drops off (the robot rotates its buffer right by 36)."""
+    return np.concatenate([frame[:, None, :], buffer[:, :-1]], axis=1)
+
+
+def gait_one_hot(omega: np.ndarray) -> np.ndarray:
+    omega = np.atleast_2d(np.asarray(omega, dtype=np.float64))
+    return np.eye(GAIT_INPUTS)[np.argmax(omega[:, 2:5], axis=1)]
+
+
+def network_input(history: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """(N, 36 H + 3) float32: the flattened frame history, newest first, and the gait one-hot."""
+    return np.concatenate([history.reshape(len(history), -1), gait_one_hot(omega)], axis=1).astype(np.float32)
+
+
+def joint_targets(u: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    return np.clip(robot.DEFAULT_POSE + robot.ACTION_SCALE * u, lower, upper)
+
+
+_ACTIVATIONS = {"elu": nn.ELU, "tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+class PupperNet(nn.Module):
+    """Input normalisation, an MLP, tanh: (N, 36 H + 3) -> u (N, 12) in (-1, 1).
+    `pre_tanh` is what PPO's Gaussian is centred on (the robot runs tanh of it)."""
+
+    def __init__(self, history: int = DEFAULT_HISTORY, hidden: tuple[int, ...] = (256, 128, 128),
+                 activation: str = "elu", eps: float = 1e-2):
+        super().__init__()
+        if activation not in _ACTIVATIONS:
+            raise ConfigError(f"unknown activation {activation!r}; expected one of {', '.join(_ACTIVATIONS)}")
+        if history < 1:
+            raise ConfigError(f"history must be >= 1 frame, got {history}")
+        self.history = int(history)
+        self.hidden = tuple(int(h) for h in hidden)
+        self.activation = activation
+        self.eps = float(eps)
+        dim = FRAME * self.history + GAIT_INPUTS
+        self.register_buffer("obs_mean", torch.zeros(dim))
+        self.register_buffer("obs_std", torch.ones(dim))
+        layers: list[nn.Module] = []
+        dims = (dim, *self.hidden)
+        for a, b in zip(dims[:-1], dims[1:]):
+            layers += [nn.Linear(a, b), _ACTIVATIONS[activation]()]
+        layers.append(nn.Linear(dims[-1], robot.NUM_JOINTS))
+        self.mlp = nn.Sequential(*layers)
+
+    @property
+    def input_dim(self) -> int:
+        return FRAME * self.history + GAIT_INPUTS
+
+    def pre_tanh(self, x: torch.Tensor) -> torch.Tensor:
+        return self.mlp((x - self.obs_mean) / (self.obs_std + self.eps))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.pre_tanh(x))
+
+    def linear_layers(self) -> list[nn.Linear]:
+        return [m for m in self.mlp if isinstance(m, nn.Linear)]
+
+    def describe(self) -> dict[str, Any]:
+        return {"history": self.history, "hidden": list(self.hidden), "activation": self.activation,
+                "eps": self.eps}
+
+    @classmethod
+    def from_description(cls, desc: dict[str, Any]) -> "PupperNet":
+        return cls(int(desc["history"]), tuple(desc["hidden"]), desc["activation"], float(desc["eps"]))
+
+
+class PupperPolicy:
+    """The `Policy` interface over a PupperNet: frames built as the robot builds them, its
+    history, targets default + 0.75 u clamped to the joint ranges. New episodes (time 0) start
+    from the robot's initial buffer and a zero last action."""
+
+    name = "learned"
+
+    def __init__(self, net: PupperNet):
+        self.net = net.eval()
+        self.lower, self.upper = robot.joint_limits()
+        self._history: np.ndarray | None = None
+        self._last_u: np.ndarray | None = None
+
+    def raw_action(self, observation: dict[str, np.ndarray], omega: np.ndarray) -> np.ndarray:
+        n = len(observation["time"])
+        if self._history is None or len(self._history) != n:
+            self._history = empty_history(n, self.net.history)
+            self._last_u = np.zeros((n, robot.NUM_JOINTS))
+        fresh = np.asarray(observation["time"]) < 1e-9
+        if fresh.any():
+            self._history[fresh] = empty_history(int(fresh.sum()), self.net.history)
+            self._last_u[fresh] = 0.0
+        self._history = push_frame(self._history, robot_frames(observation, omega, self._last_u))
+        with torch.no_grad():
+            u = self.net(torch.from_numpy(network_input(self._history, omega))).numpy().astype(np.float64)
+        self._last_u = u
+        return u
+
+    def act(self, observation: dict[str, np.ndarray], omega: np.ndarray) -> np.ndarray:
+        return joint_targets(self.raw_action(observation, omega), self.lower, self.upper)
