@@ -28,13 +28,13 @@ def policy_factory(name: str):
         from gaitpref.policies.controller import GaitController
 
         return GaitController
-    from gaitpref.policies.learned import LearnedPolicy
+    from gaitpref.policies.pupper import PupperPolicy
 
     if name == "learned":
-        LearnedPolicy.load_default()
-        return LearnedPolicy.load_default
-    LearnedPolicy.load(name)
-    return lambda: LearnedPolicy.load(name)
+        PupperPolicy.load_default()
+        return PupperPolicy.load_default
+    PupperPolicy.load(name)
+    return lambda: PupperPolicy.load(name)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,4 +1,5 @@
-"""`gaitpref train`: PPO training of the learned policy (rsl-rl-lib) on the batched env."""
+"""`gaitpref train`: training of the robot-format gait policy on the batched env: DAgger from
+the gait controller, or PPO (rsl-rl-lib) on the reward, as the config's `algorithm` says."""
 
 from __future__ import annotations
 
@@ -46,10 +47,10 @@ def run(args: argparse.Namespace) -> int:
         changes["seed"] = args.seed
     config = config.replace(**changes).validate()
     out = args.out or (_run_dir(args.resume) if args.resume else Path("runs/train"))
-    from gaitpref.train.runner import Trainer
+    from gaitpref.train.runner import make_trainer
 
     command = "gaitpref " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    trainer = Trainer(config, out, resume=args.resume, progress=not args.no_progress, command=command)
+    trainer = make_trainer(config, out, resume=args.resume, progress=not args.no_progress, command=command)
     # `kill` (SIGTERM) stops like Ctrl-C: the trainer checkpoints on the way out. A job
     # started with `&` from a script ignores SIGINT, so SIGTERM is how such runs are stopped
     signal.signal(signal.SIGTERM, _interrupt)
@@ -61,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"checkpoint: {out / 'latest.pt'}  policy: {out / 'policy.pt'}")
     print(f"steps={trainer.steps} iterations={trainer.iteration} wall_s={trainer.wall_s:.0f} "
           + " ".join(f"{k}={figures[k]:.4f}" for k in ("reward_per_step", "vel_err", "pitch_err",
-                                                        "gait_match", "falls_per_episode") if k in figures))
+                                                        "gait_match", "falls_per_episode", "loss") if k in figures))
     return 0
 
 

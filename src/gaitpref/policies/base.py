@@ -26,7 +26,7 @@ def make_policy(name: str) -> Policy:
 
         return GaitController()
     if name == "learned":
-        from gaitpref.policies.learned import LearnedPolicy  # noqa: F401  (a later issue)
+        from gaitpref.policies.pupper import PupperPolicy
 
-        return LearnedPolicy.load_default()
+        return PupperPolicy.load_default()
     raise ConfigError(f"unknown policy {name!r}; expected controller or learned")

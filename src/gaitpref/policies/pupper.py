@@ -160,3 +160,71 @@ class PupperPolicy:
 
     def act(self, observation: dict[str, np.ndarray], omega: np.ndarray) -> np.ndarray:
         return joint_targets(self.raw_action(observation, omega), self.lower, self.upper)
+
+    @classmethod
+    def load(cls, path) -> "PupperPolicy":
+        return cls(net_from_checkpoint(load_pupper_checkpoint(path)))
+
+    @classmethod
+    def load_default(cls) -> "PupperPolicy":
+        path = default_checkpoint_path()
+        if not path.is_file():
+            raise ConfigError("no learned policy is shipped (src/gaitpref/policies/checkpoints/"
+                              f"{DEFAULT_CHECKPOINT}); train one with `gaitpref train`")
+        return cls.load(path)
+
+
+DEFAULT_CHECKPOINT = "learned.pt"
+
+
+def default_checkpoint_path():
+    from importlib import resources
+    from pathlib import Path
+
+    return Path(str(resources.files("gaitpref.policies").joinpath("checkpoints", DEFAULT_CHECKPOINT)))
+
+
+# checkpoints ---------------------------------------------------------------------------------
+CHECKPOINT_FORMAT = "gaitpref-pupper-policy/1"
+
+
+def save_pupper_checkpoint(path, net: PupperNet, meta: dict, train_state: dict | None = None) -> None:
+    """A dict: format, the net's description and weights (normalisation included), `meta`
+    (how it was made: steps, wall time, command) and, for resuming, the training state."""
+    from pathlib import Path
+
+    payload = {"format": CHECKPOINT_FORMAT, "net": net.describe(),
+               "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
+               "meta": dict(meta)}
+    if train_state is not None:
+        payload["train"] = train_state
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+
+
+def load_pupper_checkpoint(path) -> dict:
+    """Read a checkpoint (a file, or a run directory's latest.pt); a missing or foreign file is
+    a ConfigError."""
+    from pathlib import Path
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "latest.pt"
+    if not path.is_file():
+        raise ConfigError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # noqa: BLE001  (any unreadable file)
+        raise ConfigError(f"checkpoint {str(path)!r} is not readable: {type(exc).__name__}") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise ConfigError(f"checkpoint {str(path)!r} is not a {CHECKPOINT_FORMAT} checkpoint")
+    return payload
+
+
+def net_from_checkpoint(payload: dict) -> PupperNet:
+    net = PupperNet.from_description(payload["net"])
+    net.load_state_dict(payload["state_dict"])
+    return net.eval()

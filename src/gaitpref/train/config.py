@@ -22,18 +22,20 @@ class EnvSettings:
     grid_fraction: float = 0.5  # share of omegas drawn from the grid values, the rest uniform
     push_interval_s: float = 3.0  # 0 disables pushes
     push_speed: float = 0.3
-    # gait draw odds (trot, pace, bound): the bound is the hardest to hold at speed
+    # gait draw odds (trot, pace, bound)
     gait_odds: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    # per robot and episode, TOML section [env.randomisation]
-    randomisation: Randomisation = field(default_factory=lambda: Randomisation(friction_range=(0.6, 1.4)))
-    obs_noise: float = 0.0  # sd of Gaussian noise added to the actor's observation vector
+    # per robot and episode, TOML section [env.randomisation]; defaults: the robot's training
+    # ranges (pupper-v3.md section 6) where our env has them, whole-robot mass
+    randomisation: Randomisation = field(default_factory=lambda: Randomisation(
+        friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.8, 1.1),
+        kd_range=(0.8, 1.4), max_latency_s=0.02))
+    obs_noise: float = 1.0  # x the robot's training observation noise (0: none)
+    imu_latency_p: float = 0.5  # chance per episode that the IMU reading is one step old
+    gait_window_s: float = 1.0  # the clock-free gait agreement's window
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
-    residual_penalty: float = 0.05  # x sum of squared raw residual outputs
     velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
     velocity_bonus_sigma: float = 0.1  # m/s
-    # + this x the commanded gait's contact agreement, on top of r_omega's own gait term:
-    # feet on the ground through the pattern's stance (the bound's touchdowns come late)
-    gait_bonus: float = 0.0
+    gait_bonus: float = 0.0  # + this x the commanded gait's windowed contact agreement
     reward_scale: float = 0.1
 
 
@@ -51,22 +53,42 @@ class PPOSettings:
     max_grad_norm: float = 1.0
     schedule: str = "adaptive"
     desired_kl: float = 0.01
+    critic_warmup_iterations: int = 0  # first iterations update the critic alone (actor from DAgger)
+
+
+@dataclass(frozen=True)
+class DaggerSettings:
+    """Distillation of the gait controller (the teacher) into the clock-free robot-format
+    policy: each iteration `steps_per_iteration` control steps of every robot are collected
+    with a `beta` share of robots driven by the teacher (the rest by the student), the
+    teacher's actions are the labels, and the student is fitted to the aggregated data."""
+
+    steps_per_iteration: int = 50
+    beta_start: float = 1.0  # share of robots the teacher drives, decaying linearly
+    beta_end: float = 0.0
+    beta_decay_iterations: int = 40
+    buffer_size: int = 400_000  # samples kept (oldest dropped)
+    epochs: float = 1.0  # passes over the buffer's size in samples, per iteration
+    batch_size: int = 2048
+    learning_rate: float = 1e-3
+    weight_decay: float = 0.0
 
 
 @dataclass(frozen=True)
 class PolicySettings:
-    residual: bool = True
-    action_scale: float = 0.2
-    action_clip: float = 3.0
-    actor_hidden: tuple[int, ...] = (128, 128, 64)
-    critic_hidden: tuple[int, ...] = (256, 128, 64)
+    history: int = 4  # robot frames the policy sees, newest first
+    hidden: tuple[int, ...] = (256, 128, 128)
+    critic_hidden: tuple[int, ...] = (256, 128, 128)
     activation: str = "elu"
-    init_std: float = 0.3
-    last_layer_gain: float = 0.01  # a near-zero initial residual: start from the controller
+    init_std: float = 0.3  # PPO's initial action noise, in pre-tanh units
+
+
+ALGORITHMS = ("dagger", "ppo")
 
 
 @dataclass(frozen=True)
 class TrainConfig:
+    algorithm: str = "dagger"  # "dagger": distil the gait controller; "ppo": improve on the reward
     total_steps: int = 5_000_000  # env steps (robots x control steps)
     num_envs: int = 256
     seed: int = 0
@@ -74,11 +96,13 @@ class TrainConfig:
     torch_threads: int = 1
     env: EnvSettings = field(default_factory=EnvSettings)
     ppo: PPOSettings = field(default_factory=PPOSettings)
+    dagger: DaggerSettings = field(default_factory=DaggerSettings)
     policy: PolicySettings = field(default_factory=PolicySettings)
 
     @property
     def steps_per_iteration(self) -> int:
-        return self.num_envs * self.ppo.num_steps_per_env
+        per_env = self.dagger.steps_per_iteration if self.algorithm == "dagger" else self.ppo.num_steps_per_env
+        return self.num_envs * per_env
 
     @property
     def iterations(self) -> int:
@@ -106,18 +130,25 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
     def validate(self) -> "TrainConfig":
+        if self.algorithm not in ALGORITHMS:
+            raise ConfigError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
         if self.num_envs < 1:
             raise ConfigError(f"num_envs must be >= 1, got {self.num_envs}")
         if self.total_steps < 1:
             raise ConfigError(f"total_steps must be >= 1, got {self.total_steps}")
-        if self.ppo.num_mini_batches < 1 or self.steps_per_iteration % self.ppo.num_mini_batches:
+        if self.ppo.num_mini_batches < 1 or (self.num_envs * self.ppo.num_steps_per_env) % self.ppo.num_mini_batches:
             raise ConfigError("num_envs x num_steps_per_env must divide into num_mini_batches")
         self.env.randomisation.validate("env.randomisation")
         odds = self.env.gait_odds
         if len(odds) != 3 or min(odds) < 0 or sum(odds) <= 0:
             raise ConfigError(f"gait_odds must be three non-negative numbers, not all 0, got {list(odds)}")
-        if self.policy.action_scale <= 0 or self.policy.action_clip <= 0:
-            raise ConfigError("action_scale and action_clip must be positive")
+        if self.policy.history < 1:
+            raise ConfigError(f"policy.history must be >= 1, got {self.policy.history}")
+        if not 0 <= self.env.imu_latency_p <= 1:
+            raise ConfigError(f"env.imu_latency_p must be in [0, 1], got {self.env.imu_latency_p}")
+        d = self.dagger
+        if not (0 <= d.beta_end <= 1 and 0 <= d.beta_start <= 1) or d.buffer_size < d.batch_size:
+            raise ConfigError("dagger: betas must be in [0, 1] and buffer_size >= batch_size")
         return self
 
 

@@ -1,18 +1,26 @@
-"""rsl-rl's VecEnv over PupperVecEnv: torch tensors in and out, omega sampling, the residual.
+"""The training environment of the robot-format gait policies: rsl-rl's VecEnv over
+PupperVecEnv, seen as the robot sees it.
 
-- omega is drawn per episode (velocity, pitch uniform in bounds or, for `grid_fraction` of
-  draws, from the evaluation grid's values; the gait uniform among the three, one-hot) and
-  again mid-episode (velocity and pitch, every `omega_resample_s` on average; the gait keeps
-  for the episode so the phase clock stays continuous).
-- actions are the network's raw outputs u; joint targets are the GaitController's plus
-  `action_scale * clip(u)` for a residual policy, else the default pose plus that.
-- reward: the env's r_omega minus `residual_penalty * |u|^2` minus `fall_penalty` at a fall,
-  plus an optional sharper velocity term `velocity_bonus * exp(-((v - omega_v) / sigma)^2)`
-  and `gait_bonus` x the commanded gait's contact agreement, times `reward_scale`.
-- finished robots are reset at once, so the returned observation is the new episode's first
-  one (rsl-rl's convention); `extras["time_outs"]` marks truncations for bootstrapping.
-- domain randomisation: per-robot floor friction, mass, base CoM shift, servo kp and kd,
-  action latency (redrawn at each reset) and random pushes (the env's options), observation noise here.
+- The actor reads what the robot's neural_controller builds (gaitpref.policies.pupper): the
+  36-float frame history, newest first, plus the gait one-hot, with the robot's training
+  noise (uniform +-0.1 rad/s angular velocity, +-0.05 gravity, re-normalised, +-0.05 rad joint
+  angles, +-0.01 last action) and IMU latency (with probability `imu_latency_p`, drawn per
+  episode, angular velocity and gravity are one step old). Action latency (0-1 control step)
+  and the robot's domain randomisation are the env's (`[env.randomisation]`).
+- The critic also reads privileged state: forward and lateral velocity, pitch, roll, height,
+  foot contacts, the tracking errors and the commanded gait's clock (sin, cos).
+- Actions are pre-tanh network outputs z: u = tanh(z) and the joint targets are
+  clamp(default + 0.75 u) as on the robot.
+- omega is drawn per episode (velocity and pitch uniform in bounds or, for `grid_fraction`
+  of draws, from the evaluation grid's values; the gait by `gait_odds`, one-hot) and its
+  velocity and pitch again mid-episode (every `omega_resample_s` on average).
+- Reward: the env's r_omega terms (gait on the env's clock replaced by the clock-free
+  `gait_window` agreement: each gait's pattern at the phase shift that best fits the feet's
+  last `gait_window_s`, since the policy sees no clock), minus `fall_penalty` at a fall, plus
+  `gait_bonus` x the commanded gait's windowed agreement and `velocity_bonus` x
+  exp(-((v - omega_v) / sigma)^2), times `reward_scale`; each term logged as reward/<name>.
+- The env resets finished robots in the same step; their new omegas are drawn here.
+- `teacher_targets()` gives the gait controller's targets for the current state (DAgger).
 """
 
 from __future__ import annotations
@@ -23,11 +31,13 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from gaitpref.policies.learned import observation_vector
+from gaitpref.policies import pupper
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
-from gaitpref.task.omega import PITCH_BOUNDS, VELOCITY_BOUNDS
+from gaitpref.task.gaits import PATTERNS, PHASE_SHIFTS, gait_phase
+from gaitpref.task.omega import GAITS, PITCH_BOUNDS, VELOCITY_BOUNDS
+from gaitpref.task.reward import RewardWeights
 from gaitpref.train.config import TrainConfig
 
 try:  # rsl-rl's abstract base; the adapter works without it (duck typing) in case it is absent
@@ -37,33 +47,88 @@ except ImportError:  # pragma: no cover
 
 GRID_VELOCITIES = np.array([-0.5, -0.25, 0.0, 0.25, 0.5])
 GRID_PITCHES = np.array([-0.3, -0.15, 0.0, 0.15, 0.3])
-PRIVILEGED_DIM = 11  # forward & lateral velocity, pitch, roll, height, contacts (4), errors (2)
+PRIVILEGED_DIM = 13  # forward & lateral velocity, pitch, roll, height, contacts (4), errors (2), clock (2)
 SETTLE_STEPS = 50  # tracking statistics skip the first second of an episode
+# the robot's training observation noise, uniform +- (pupper-v3.md section 6)
+NOISE = {"ang_vel": 0.1, "gravity": 0.05, "joint": 0.05, "last_action": 0.01}
 
 
-class PupperRslEnv(_RslVecEnv):
+class GaitWindow:
+    """Clock-free gait agreement, per robot: each gait's desired contacts at the whole-pattern
+    phase shift that best explains the feet's recent contacts, (N, 3).
+
+    The mismatch of measured contacts c in [0, 1] with desired d in {0, 1} is linear in c:
+    |c - d| = d + c - 2 c d. So, with the gait's clock cut into B phase bins, an exponentially
+    decayed (time constant `window_steps`) sum per bin of the contacts, C_b (N, B, 4), and of
+    the steps, w_b (N, B), give the mismatch at every shift s of the pattern D (B, 4) in two
+    matrix products: [sum_b w_b |D_(b+s)| + sum C - 2 sum_b C_b . D_(b+s)] / (4 sum_b w_b).
+    The agreement is 1 minus its minimum over s (the shifts of gaitpref.task.gaits)."""
+
+    def __init__(self, n: int, window_steps: int):
+        self.decay = 1.0 - 1.0 / max(int(window_steps), 1)
+        bins = len(PHASE_SHIFTS)
+        self.bins = bins
+        self.weights = np.zeros((len(GAITS), n, bins))
+        self.sums = np.zeros((len(GAITS), n, bins, 4))
+        shift = (np.arange(bins)[:, None] + np.arange(bins)[None, :]) % bins  # [b, s] -> bin b + s
+        self._pattern_count = []  # (B, S): |D_(b+s)|
+        self._pattern = []  # (B * 4, S): D_(b+s)[leg]
+        for name in GAITS:
+            desired = PATTERNS[name].contacts((np.arange(bins) + 0.5) / bins)  # (B, 4)
+            self._pattern_count.append(desired.sum(axis=1)[shift])
+            self._pattern.append(np.transpose(desired[shift], (0, 2, 1)).reshape(bins * 4, bins))
+
+    def reset(self, ids: np.ndarray) -> None:
+        self.weights[:, ids] = 0.0
+        self.sums[:, ids] = 0.0
+
+    def update(self, contacts: np.ndarray, time_s: np.ndarray) -> np.ndarray:
+        n = len(contacts)
+        rows = np.arange(n)
+        out = np.zeros((n, len(GAITS)))
+        for g in range(len(GAITS)):
+            b = np.minimum((gait_phase(time_s, g) * self.bins).astype(np.int64), self.bins - 1)
+            self.weights[g] *= self.decay
+            self.sums[g] *= self.decay
+            self.weights[g, rows, b] += 1.0
+            self.sums[g, rows, b] += contacts
+            total = self.weights[g].sum(axis=1)
+            mismatch = (self.weights[g] @ self._pattern_count[g] + self.sums[g].sum(axis=(1, 2))[:, None]
+                        - 2.0 * self.sums[g].reshape(n, -1) @ self._pattern[g]) / (4.0 * np.maximum(total, 1e-9))[:, None]
+            out[:, g] = 1.0 - mismatch.min(axis=1)
+        return out
+
+
+class PupperTrainEnv(_RslVecEnv):
     def __init__(self, config: TrainConfig, seed: int | None = None):
         self.config = config
         e = config.env
         seed = config.seed if seed is None else seed
+        weights = dataclasses.replace(RewardWeights(), gait=0.0)  # the gait term is windowed here
         env_cfg = EnvConfig(episode_seconds=e.episode_seconds, push_interval_s=e.push_interval_s,
-                            push_speed=e.push_speed, randomisation=e.randomisation)
+                            push_speed=e.push_speed, randomisation=e.randomisation, reward_weights=weights,
+                            record=True)
         self.env = PupperVecEnv(config.num_envs, env_cfg, seed=seed)
-        self.num_envs = config.num_envs
+        self.num_envs = n = config.num_envs
         self.num_actions = robot.NUM_JOINTS
         self.max_episode_length = self.env.max_steps
         self.device = "cpu"
         self.cfg = dataclasses.asdict(e)
+        self.history = config.policy.history
+        self.gait_weight = RewardWeights().gait
         self._rng = np.random.default_rng(seed + 1)
-        self.controller = None
-        if config.policy.residual:
-            from gaitpref.policies.controller import GaitController
-
-            self.controller = GaitController()
-        self.omega = self.sample_omega(self.num_envs)
+        self.lower, self.upper = self.env.lower, self.env.upper
+        self.omega = self.sample_omega(n)
         self.env.set_omega(self.omega)
         self._obs, _ = self.env.reset(seed=seed)
-        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
+        self.last_u = np.zeros((n, robot.NUM_JOINTS))
+        self.frames = pupper.empty_history(n, self.history)
+        self.imu_lagged = np.zeros(n, dtype=bool)
+        self._prev_imu = np.zeros((n, 6))
+        self.window = GaitWindow(n, int(round(e.gait_window_s / robot.CONTROL_DT)))
+        self._teacher = None
+        self._start_episodes(np.arange(n))
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long)
         self.stats = EpisodeStats()
 
     # omega ------------------------------------------------------------------------------------
@@ -86,63 +151,113 @@ class PupperRslEnv(_RslVecEnv):
             self.env.set_omega(self.omega[ids], ids)
 
     # observations -----------------------------------------------------------------------------
-    def _observations(self) -> TensorDict:
+    def _start_episodes(self, ids: np.ndarray) -> None:
+        """Robots `ids` begin an episode (the env reset them): the robot's initial buffer, a
+        zero last action, and this episode's IMU latency."""
+        self.frames[ids] = pupper.empty_history(len(ids), self.history)
+        self.last_u[ids] = 0.0
+        self.imu_lagged[ids] = self._rng.random(len(ids)) < self.config.env.imu_latency_p
+        self._prev_imu[ids] = np.concatenate([self._obs["base_ang_vel"][ids], self._obs["gravity"][ids]], axis=1)
+        self.window.reset(ids)
+        self._push_frames()
+
+    def _push_frames(self) -> None:
+        """The newest frame, as the robot would measure it, onto each robot's history."""
+        obs, n = self._obs, self.num_envs
+        imu_now = np.concatenate([obs["base_ang_vel"], obs["gravity"]], axis=1)
+        imu = np.where(self.imu_lagged[:, None], self._prev_imu, imu_now)
+        self._prev_imu = imu_now
+        frame = pupper.robot_frames({**obs, "base_ang_vel": imu[:, :3], "gravity": imu[:, 3:]},
+                                    self.omega, self.last_u)
+        if self.config.env.obs_noise:
+            level = self.config.env.obs_noise
+            u = lambda scale, k: self._rng.uniform(-scale * level, scale * level, (n, k))  # noqa: E731
+            frame[:, 0:3] += u(NOISE["ang_vel"], 3)
+            g = frame[:, 3:6] + u(NOISE["gravity"], 3)
+            frame[:, 3:6] = g / np.linalg.norm(g, axis=1, keepdims=True)
+            frame[:, 12:24] += u(NOISE["joint"], 12)
+            frame[:, 24:36] += u(NOISE["last_action"], 12)
+        self.frames = pupper.push_frame(self.frames, frame)
+
+    def actor_input(self) -> np.ndarray:
+        return pupper.network_input(self.frames, self.omega)
+
+    def _privileged(self) -> np.ndarray:
         obs = self._obs
-        actor = observation_vector(obs, self.omega)
         v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
         pitch = kin.pitch(obs["base_quat"])
-        priv = np.column_stack([
+        gait = np.argmax(self.omega[:, 2:5], axis=1)
+        phase = 2 * np.pi * gait_phase(obs["time"], gait)
+        return np.column_stack([
             v, kin.lateral_velocity(obs["base_quat"], obs["base_lin_vel"]), pitch,
             kin.roll(obs["base_quat"]), obs["base_pos"][:, 2], obs["contacts"],
-            v - self.omega[:, 0], pitch - self.omega[:, 1],
+            v - self.omega[:, 0], pitch - self.omega[:, 1], np.sin(phase), np.cos(phase),
         ]).astype(np.float32)
-        critic = np.concatenate([actor, priv], axis=1)
-        if self.config.env.obs_noise > 0:
-            actor = actor + self._rng.normal(0, self.config.env.obs_noise, actor.shape).astype(np.float32)
+
+    def get_observations(self) -> TensorDict:
+        actor = self.actor_input()
+        critic = np.concatenate([actor, self._privileged()], axis=1)
         return TensorDict({"actor": torch.from_numpy(actor), "critic": torch.from_numpy(critic)},
                           batch_size=[self.num_envs])
 
-    def get_observations(self) -> TensorDict:
-        return self._observations()
+    # teacher ----------------------------------------------------------------------------------
+    def teacher_targets(self) -> np.ndarray:
+        """The gait controller's joint targets for the current state and omega."""
+        if self._teacher is None:
+            from gaitpref.policies.controller import GaitController
+
+            self._teacher = GaitController()
+        return self._teacher.act(self._obs, self.omega)
+
+    @staticmethod
+    def targets_to_u(targets: np.ndarray, limit: float = 0.98) -> np.ndarray:
+        """The robot-format action u whose target default + 0.75 u is `targets` (clipped)."""
+        return np.clip((targets - robot.DEFAULT_POSE) / robot.ACTION_SCALE, -limit, limit)
 
     # step -------------------------------------------------------------------------------------
-    def joint_targets(self, u: np.ndarray) -> np.ndarray:
-        p = self.config.policy
-        residual = p.action_scale * np.clip(u, -p.action_clip, p.action_clip)
-        if self.controller is not None:
-            return self.controller.act(self._obs, self.omega) + residual
-        return robot.DEFAULT_POSE + residual
-
-    def step(self, actions: torch.Tensor):
-        u = actions.detach().cpu().numpy().astype(np.float64)
-        targets = self.joint_targets(u)
-        obs, rew, terminated, truncated, info = self.env.step(targets)
+    def step_u(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Apply raw actions u in (-1, 1) (N, 12); returns total reward, terminated, truncated
+        and the env's info. The observation and histories advance."""
+        targets = pupper.joint_targets(u, self.lower, self.upper)
+        obs, _, terminated, truncated, info = self.env.step(targets)
         e = self.config.env
-        clipped = np.clip(u, -self.config.policy.action_clip, self.config.policy.action_clip)
         feats = info["features"]
-        v, pitch = feats.forward_velocity[:, 0].numpy(), feats.pitch[:, 0].numpy()
+        step = info["record"]  # this step before any reset
+        gait = np.argmax(self.omega[:, 2:5], axis=1)
+        windowed = self.window.update(step["contacts"], step["time"])
         terms = dict(info["reward_terms"])
-        terms["residual"] = -e.residual_penalty * np.sum(clipped ** 2, axis=1)
+        terms["gait"] = self.gait_weight * np.sum(windowed * self.omega[:, 2:5], axis=1)
+        commanded = windowed[np.arange(self.num_envs), gait]
+        v, pitch = feats.forward_velocity[:, 0].numpy(), feats.pitch[:, 0].numpy()
         terms["fall"] = -e.fall_penalty * terminated
-        if e.velocity_bonus:
-            terms["velocity_bonus"] = e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
-        commanded = feats.gait_agreement[:, 0].numpy()[np.arange(self.num_envs), np.argmax(self.omega[:, 2:5], axis=1)]
         if e.gait_bonus:
             terms["gait_bonus"] = e.gait_bonus * commanded
+        if e.velocity_bonus:
+            terms["velocity_bonus"] = e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
         total = sum(terms.values())
         done = terminated | truncated
-        self.stats.add(v, pitch, commanded, self.omega, self.env.steps, total, terminated, truncated,
-                       terms, done)
+        self.stats.add(v, pitch, commanded, self.omega, self.env.steps, total, terminated, truncated, terms, done)
 
+        self._obs = obs
+        self.last_u = np.asarray(u, dtype=np.float64).copy()
         ids = np.flatnonzero(done)
-        if len(ids):  # the env has reset them: their new episodes get new omegas
+        if len(ids):  # the env has reset them: new omegas, the robot's initial buffers
             self.omega[ids] = self.sample_omega(len(ids))
             self.env.set_omega(self.omega[ids], ids)
         self._resample_mid_episode()
-        self._obs = obs
+        self._push_frames()
+        if len(ids):
+            self._start_episodes(ids)
         self.episode_length_buf = torch.from_numpy(self.env.steps.copy())
+        return total * e.reward_scale, terminated, truncated, info
+
+    def step(self, actions: torch.Tensor):
+        """rsl-rl's step: actions are pre-tanh outputs z."""
+        u = np.tanh(actions.detach().cpu().numpy().astype(np.float64))
+        reward, terminated, truncated, _ = self.step_u(u)
+        done = terminated | truncated
         extras = {"time_outs": torch.from_numpy(truncated.astype(np.float32))}
-        return (self._observations(), torch.from_numpy((total * e.reward_scale).astype(np.float32)),
+        return (self.get_observations(), torch.from_numpy(reward.astype(np.float32)),
                 torch.from_numpy(done.astype(np.float32)), extras)
 
     def close(self) -> None:

@@ -1,12 +1,18 @@
-"""The training loop: rsl-rl-lib's PPO (algorithm, MLP models, rollout storage) driven by a
-runner of our own in the style of rsl-rl's OnPolicyRunner, for a tqdm progress bar with
-reward and tracking errors, TensorBoard scalars, periodic checkpoints in our policy format,
-and resuming from them.
+"""PPO on the robot-format gait policy: rsl-rl-lib's PPO (algorithm, MLP models, rollout
+storage) driven by a runner of our own in the style of rsl-rl's OnPolicyRunner, for a tqdm
+progress bar with reward and tracking errors, TensorBoard scalars (each reward term as
+reward/<name>), periodic checkpoints in our policy format, and resuming from them.
+
+The actor is rsl-rl's MLPModel with the PupperNet's layout: its Gaussian is over the pre-tanh
+output z and the environment applies u = tanh(z), so the policy the robot runs is
+tanh(mean). A run usually starts from a DAgger checkpoint (`--resume` a run whose algorithm
+was dagger): its weights and input normalisation become the actor's (the normalisation then
+stays fixed), and the critic, new, is trained alone for `critic_warmup_iterations`.
 
 Output directory:
     latest.pt          the newest checkpoint (policy + full PPO state), for --resume
     model_<iter>.pt    periodic checkpoints
-    policy.pt          the final policy alone (no PPO state): small, shippable
+    policy.pt          the final policy alone (no training state): small, shippable
     config.json        the resolved TrainConfig
     tb/                TensorBoard event files
 """
@@ -23,9 +29,9 @@ from pathlib import Path
 import torch
 
 from gaitpref.errors import ConfigError
-from gaitpref.policies.learned import PolicyMeta, PolicyNet, load_checkpoint, save_checkpoint
+from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint, save_pupper_checkpoint
 from gaitpref.train.config import TrainConfig
-from gaitpref.train.env import PupperRslEnv
+from gaitpref.train.env import PupperTrainEnv
 
 
 def rsl_config(cfg: TrainConfig) -> dict:
@@ -33,7 +39,7 @@ def rsl_config(cfg: TrainConfig) -> dict:
     p, pol = cfg.ppo, cfg.policy
     model = lambda hidden: {"class_name": "MLPModel", "hidden_dims": list(hidden),  # noqa: E731
                             "activation": pol.activation, "obs_normalization": True}
-    actor = model(pol.actor_hidden)
+    actor = model(pol.hidden)
     actor["distribution_cfg"] = {"class_name": "GaussianDistribution", "init_std": pol.init_std,
                                  "std_type": "scalar"}
     return {
@@ -62,64 +68,82 @@ class Trainer:
         self.iteration = 0
         self.steps = 0
         self.wall_s = 0.0
+        self.ppo_iterations = 0  # PPO iterations of this stage (the critic warm-up counts them)
         payload = None
         if resume is not None:
-            payload = load_checkpoint(resume)
+            payload = load_pupper_checkpoint(resume)
             if "train" not in payload:
                 raise ConfigError(f"checkpoint {str(resume)!r} holds no training state (a shipped policy?)")
         self.config = config.validate()
         torch.manual_seed(config.seed)
         torch.set_num_threads(max(1, config.torch_threads))
-        self.env = PupperRslEnv(config, seed=config.seed + (payload["train"]["iteration"] if payload else 0))
+        self.env = PupperTrainEnv(config, seed=config.seed + (payload["train"]["iteration"] if payload else 0))
         self.train_cfg = rsl_config(config)
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models
             self.alg = PPO.construct_algorithm(self.env.get_observations(), self.env, self.train_cfg, "cpu")
-        if payload is None:
-            last = self.alg.actor.mlp[-1]
-            with torch.no_grad():
-                last.weight.mul_(config.policy.last_layer_gain)
-                last.bias.zero_()
-        else:
-            try:
-                self.alg.load(payload["train"]["alg"], None, strict=True)
-            except (RuntimeError, ValueError, KeyError) as exc:
-                raise ConfigError(f"checkpoint {str(resume)!r} does not fit this config's networks: "
-                                  f"{str(exc).splitlines()[0]}") from None
-            # the policy's record of how it was made: every stage's command, in order
+        if payload is not None:
             self.command = " && ".join(c for c in (payload["meta"].get("train_command", ""), command) if c)
             self.iteration = int(payload["train"]["iteration"])
             self.steps = int(payload["train"]["steps"])
             self.wall_s = float(payload["train"]["wall_s"])
+            if "alg" in payload["train"]:  # a PPO run: everything continues
+                try:
+                    self.alg.load(payload["train"]["alg"], None, strict=True)
+                except (RuntimeError, ValueError, KeyError) as exc:
+                    raise ConfigError(f"checkpoint {str(resume)!r} does not fit this config's networks: "
+                                      f"{str(exc).splitlines()[0]}") from None
+                self.ppo_iterations = int(payload["train"].get("ppo_iterations", 0))
+            else:  # a DAgger run: its student becomes the actor
+                self._init_actor(net_from_checkpoint(payload), resume)
+        self._freeze_actor_normalisation()
         self.writer = None
 
+    def _init_actor(self, net: PupperNet, source) -> None:
+        actor = self.alg.actor
+        try:
+            actor.mlp.load_state_dict(net.mlp.state_dict())
+        except RuntimeError as exc:
+            raise ConfigError(f"checkpoint {str(source)!r} does not fit [policy] hidden/activation: "
+                              f"{str(exc).splitlines()[0]}") from None
+        with torch.no_grad():
+            actor.obs_normalizer._mean.copy_(net.obs_mean[None])
+            actor.obs_normalizer._std.copy_(net.obs_std[None])
+            actor.obs_normalizer._var.copy_(net.obs_std[None] ** 2)
+            actor.obs_normalizer.count.fill_(10**9)  # frozen below: the student's statistics stay
+
+    def _freeze_actor_normalisation(self) -> None:
+        # the actor's input normalisation is the student's (or, from scratch, learned during
+        # the first iterations only): a moving normaliser would change the policy under PPO
+        norm = self.alg.actor.obs_normalizer
+        norm.until = int(norm.count) if int(norm.count) > 0 else self.config.steps_per_iteration * 4
+
     # policy extraction ------------------------------------------------------------------------
-    def policy_net(self) -> PolicyNet:
+    def policy_net(self) -> PupperNet:
         actor, pol = self.alg.get_policy(), self.config.policy
-        net = PolicyNet(actor.obs_dim, tuple(pol.actor_hidden), self.env.num_actions, pol.activation,
-                        eps=float(actor.obs_normalizer.eps))
+        net = PupperNet(pol.history, tuple(pol.hidden), pol.activation, eps=float(actor.obs_normalizer.eps))
         net.mlp.load_state_dict(actor.mlp.state_dict())
         with torch.no_grad():
             net.obs_mean.copy_(actor.obs_normalizer._mean.squeeze(0))
             net.obs_std.copy_(actor.obs_normalizer._std.squeeze(0))
         return net.eval()
 
-    def policy_meta(self) -> PolicyMeta:
-        import dataclasses
-
-        pol = self.config.policy
-        ctrl = dataclasses.asdict(self.env.controller.config) if self.env.controller is not None else None
-        return PolicyMeta(residual=pol.residual, action_scale=pol.action_scale, action_clip=pol.action_clip,
-                          controller_config=ctrl, train_steps=self.steps, train_wall_s=round(self.wall_s, 1),
-                          train_command=self.command)
+    def meta(self) -> dict:
+        return {"algorithm": "ppo", "train_steps": self.steps, "train_wall_s": round(self.wall_s, 1),
+                "train_command": self.command}
 
     def save(self, path: Path, with_state: bool = True) -> None:
         state = None
         if with_state:
             state = {"alg": self.alg.save(), "iteration": self.iteration, "steps": self.steps,
-                     "wall_s": self.wall_s, "config": self.config.to_dict()}
-        save_checkpoint(path, self.policy_net(), self.policy_meta(), state)
+                     "wall_s": self.wall_s, "config": self.config.to_dict(),
+                     "ppo_iterations": self.ppo_iterations}
+        save_pupper_checkpoint(path, self.policy_net(), self.meta(), state)
 
     # loop -------------------------------------------------------------------------------------
+    def _actor_trainable(self, trainable: bool) -> None:
+        for p in self.alg.actor.parameters():
+            p.requires_grad_(trainable)
+
     def learn(self, max_seconds: float | None = None) -> dict[str, float]:
         from torch.utils.tensorboard import SummaryWriter
         from tqdm import tqdm
@@ -136,6 +160,8 @@ class Trainer:
         start_wall = time.perf_counter()
         try:
             while self.steps < cfg.total_steps:
+                warmup = self.ppo_iterations < cfg.ppo.critic_warmup_iterations
+                self._actor_trainable(not warmup)
                 t0 = time.perf_counter()
                 with torch.inference_mode():
                     for _ in range(cfg.ppo.num_steps_per_env):
@@ -149,11 +175,12 @@ class Trainer:
                 n = cfg.steps_per_iteration
                 self.steps += n
                 self.iteration += 1
+                self.ppo_iterations += 1
                 self.wall_s += t2 - t0
                 figures = self.env.stats.pop(n)
                 figures.update({f"loss_{k}": float(v) for k, v in losses.items()})
                 figures.update(steps_per_s=n / (t2 - t0), collect_s=t1 - t0, learn_s=t2 - t1,
-                               lr=float(self.alg.learning_rate),
+                               lr=float(self.alg.learning_rate), critic_warmup=float(warmup),
                                action_std=float(self.alg.get_policy().output_std.detach().mean()))
                 bad = [k for k, v in figures.items() if not math.isfinite(v)]
                 if bad:
@@ -169,6 +196,7 @@ class Trainer:
                 if max_seconds is not None and time.perf_counter() - start_wall > max_seconds:
                     break
         finally:
+            self._actor_trainable(True)
             bar.close()
             self.save(self.out_dir / "latest.pt")
             self.save(self.out_dir / "policy.pt", with_state=False)
@@ -191,7 +219,17 @@ class Trainer:
 
 def saved_config(resume: Path) -> TrainConfig:
     """The TrainConfig a resumable checkpoint (or run directory) was trained with."""
-    payload = load_checkpoint(resume)
+    payload = load_pupper_checkpoint(resume)
     if "train" not in payload:
         raise ConfigError(f"checkpoint {str(resume)!r} holds no training state (a shipped policy?)")
     return TrainConfig.from_dict(payload["train"]["config"])
+
+
+def make_trainer(config: TrainConfig, out_dir: Path, resume: Path | None = None, progress: bool = True,
+                 command: str = ""):
+    """The trainer of `config.algorithm`: DAgger (distil the gait controller) or PPO."""
+    if config.algorithm == "dagger":
+        from gaitpref.train.dagger import DaggerTrainer
+
+        return DaggerTrainer(config, out_dir, resume=resume, progress=progress, command=command)
+    return Trainer(config, out_dir, resume=resume, progress=progress, command=command)
