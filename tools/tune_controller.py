@@ -32,6 +32,13 @@ MARGIN = 0.03
 YAW_LIMIT = 0.015
 EXTRA_VELOCITIES = (-0.5, -0.25, 0.0, 0.25, 0.5)
 EXTRA_PITCHES = (-0.3, 0.0, 0.3)
+# the search moves each setting in units of its size, at least these (settings that start at 0)
+SCALE_FLOOR = {"swing_overshoot": 0.3, "swing_overshoot_backward": 0.3, "stance_width": 0.01,
+               "lead_s": 0.02, "stroke_shift_per_speed": 0.03, "touchdown_early": 0.1,
+               "duty_drop_at_max_speed": 0.05, "pitch_rate_feedback": 0.002, "roll_rate_feedback": 0.002,
+               "velocity_feedforward": 0.2, "yaw_torque_gain": 0.3, "crouch_at_max_pitch": 0.01,
+               "crouch_at_max_nose_down": 0.01, "pitch_wave": 0.02, "rear_push": 0.3,
+               "drive_force_nose_down": 5.0, "foot_offset_x": 0.01}
 
 
 class GroupedController:
@@ -125,7 +132,7 @@ def main() -> int:
     gi = GAITS.index(args.gait)
     x0 = np.array([float(np.asarray(getattr(base, n), dtype=float).reshape(-1)[gi if np.ndim(getattr(base, n)) else 0])
                    for n in names])
-    scale = np.maximum(np.abs(x0), 0.02)  # search in units of each value's size
+    scale = np.maximum(np.abs(x0), [SCALE_FLOOR.get(n, 0.02) for n in names])  # in units of each value's size
     es = cma.CMAEvolutionStrategy(np.zeros(len(names)), args.sigma, {"popsize": args.pop, "seed": 1, "verbose": -9})
     best = (score([base], args.gait, args.reps, 0)[0], x0)
     print(f"start score {best[0]:.3f} {dict(zip(names, np.round(x0, 4).tolist()))}", flush=True)

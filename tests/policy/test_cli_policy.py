@@ -56,12 +56,12 @@ def test_sigterm_stops_training_with_a_resumable_checkpoint(tmp_path):
     import signal
     import time
 
-    from gaitpref.policies.learned import load_checkpoint
+    from gaitpref.policies.pupper import load_pupper_checkpoint as load_checkpoint
 
     config = tmp_path / "tiny.toml"
     config.write_text("total_steps = 100000000\nnum_envs = 8\nsave_interval = 1000\n"
-                      "[ppo]\nnum_steps_per_env = 8\nnum_learning_epochs = 1\nnum_mini_batches = 2\n"
-                      "[policy]\nactor_hidden = [16]\ncritic_hidden = [16]\n")
+                      "[dagger]\nsteps_per_iteration = 8\nbuffer_size = 1024\nbatch_size = 64\n"
+                      "[policy]\nhidden = [16]\ncritic_hidden = [16]\n")
     run = tmp_path / "run"
     proc = subprocess.Popen(CLI + ["train", "--config", str(config), "--out", str(run), "--no-progress"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

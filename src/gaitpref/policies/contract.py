@@ -1,5 +1,8 @@
 """The grid contract every policy must meet (issue #2): which omegas, and what each rollout's
-summary must show. Used by the contract test and by tools/controller_grid.py."""
+summary must show: no fall; mean velocity and pitch within tolerance; the commanded gait's
+contact agreement above its floor and MIN_MARGIN above every other gait's; the heading held
+(|yaw_rate|, the mean drift, within YAW_TOLERANCE: omega asks for no turn). Used by the
+contract test and by tools/controller_grid.py and tools/contract_margins.py."""
 
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], float]] = {
 }
 PITCH_TOLERANCE = 0.06
 MIN_MARGIN = 0.1
+YAW_TOLERANCE = 0.03  # rad/s; the robot's own published policy holds 0.004-0.016 in this model
 
 
 def grid_omegas(gait: str) -> list[Omega]:
@@ -38,4 +42,18 @@ def contract_problems(omega: Omega, summary: dict) -> list[str]:
         problems.append(f"pitch {summary['mean_pitch']:+.3f}")
     if summary["gait_match"][gait] < GRIDS[gait][2] or summary["gait_margin"] < MIN_MARGIN:
         problems.append(f"agreement {summary['gait_match'][gait]:.2f} margin {summary['gait_margin']:.2f}")
+    if abs(summary["yaw_rate"]) > YAW_TOLERANCE:
+        problems.append(f"yaw rate {summary['yaw_rate']:+.3f}")
     return problems
+
+
+def threshold_margins(omega: Omega, summary: dict) -> dict[str, float]:
+    """How far a rollout clears each threshold (negative: misses it), in the threshold's units."""
+    gait = omega.gait
+    return {
+        "velocity": velocity_tolerance(gait, omega.velocity) - abs(summary["mean_velocity"] - omega.velocity),
+        "pitch": PITCH_TOLERANCE - abs(summary["mean_pitch"] - omega.pitch),
+        "agreement": summary["gait_match"][gait] - GRIDS[gait][2],
+        "gait_margin": summary["gait_margin"] - MIN_MARGIN,
+        "yaw": YAW_TOLERANCE - abs(summary["yaw_rate"]),
+    }

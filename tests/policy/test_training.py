@@ -1,0 +1,138 @@
+"""Training the robot-format policy: the environment the robot sees, DAgger from the gait
+controller, PPO from a DAgger student, checkpoints and resuming."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from gaitpref.policies.controller import GaitController
+from gaitpref.policies.pupper import FRAME, PupperPolicy, load_pupper_checkpoint
+from gaitpref.task.gaits import PATTERNS, gait_match
+from gaitpref.train.config import EnvSettings, TrainConfig
+from gaitpref.train.env import PRIVILEGED_DIM, GaitWindow, PupperTrainEnv
+from gaitpref.train.runner import make_trainer, saved_config
+from gaitpref.sim.vec_env import Randomisation
+
+
+def test_windowed_gait_agreement_is_the_trajectory_agreement_without_a_clock():
+    """For a steady pattern at an arbitrary phase shift, the window's agreement equals the
+    whole-trajectory agreement at the best shift (gaitpref.task.gaits.gait_match)."""
+    t = np.arange(0, 6, 0.02)
+    for name, shift in (("pace", 0.37), ("trot", 0.81), ("bound", 0.12)):
+        contacts = PATTERNS[name].contacts(PATTERNS[name].phase_at(t) + shift)
+        window = GaitWindow(1, 50)
+        for k in range(len(t)):
+            got = window.update(contacts[k:k + 1], t[k:k + 1])[0]
+        want = gait_match(contacts, t)
+        assert got == pytest.approx([want[g] for g in ("trot", "pace", "bound")], abs=0.03)
+        mine = ("trot", "pace", "bound").index(name)
+        assert got[mine] > 0.95 and got[mine] - max(np.delete(got, mine)) > 0.3
+
+
+def test_observations_actions_and_same_step_resets(tiny_config):
+    cfg = tiny_config.replace(env=EnvSettings(episode_seconds=0.1, push_interval_s=0.0, obs_noise=0.0,
+                                              imu_latency_p=0.0, randomisation=Randomisation(),
+                                              omega_resample_s=0.0))
+    env = PupperTrainEnv(cfg)
+    try:
+        obs = env.get_observations()
+        h = cfg.policy.history
+        assert obs["actor"].shape == (8, FRAME * h + 3) and obs["actor"].dtype == torch.float32
+        assert obs["critic"].shape == (8, FRAME * h + 3 + PRIVILEGED_DIM)
+        # the robot's initial buffer with the first frame at the front; the command in it
+        x = obs["actor"].numpy()
+        np.testing.assert_allclose(x[:, 6], env.omega[:, 0], atol=1e-6)
+        np.testing.assert_allclose(x[:, 36 + 5], -1.0)  # an initial frame
+        # pre-tanh actions: u = tanh(z) reaches the last-action slot and the targets
+        z = torch.full((8, 12), 0.5)
+        obs, rew, dones, extras = env.step(z)
+        np.testing.assert_allclose(obs["actor"].numpy()[:, 24:36], np.tanh(0.5), atol=1e-6)
+        assert torch.isfinite(rew).all() and env.episode_length_buf.tolist() == [1] * 8
+        np.testing.assert_allclose(env.teacher_targets(), GaitController().act(env._obs, env.omega), atol=1e-12)
+        for _ in range(4):
+            obs, rew, dones, extras = env.step(torch.zeros(8, 12))
+        # 0.1 s episodes end at step 5: reset in the same step, history and last action fresh
+        assert dones.tolist() == [1.0] * 8 and extras["time_outs"].tolist() == [1.0] * 8
+        assert env.episode_length_buf.tolist() == [0] * 8 and np.all(env._obs["time"] == 0)
+        x = obs["actor"].numpy()
+        np.testing.assert_allclose(x[:, 24:36], 0.0)
+        np.testing.assert_allclose(x[:, 36 + 5], -1.0)
+    finally:
+        env.close()
+
+
+def test_noise_and_imu_latency_reach_the_actor_only():
+    cfg = TrainConfig(num_envs=16, env=EnvSettings(imu_latency_p=1.0, push_interval_s=0.0))
+    env = PupperTrainEnv(cfg)
+    try:
+        x = env.actor_input()
+        clean = np.concatenate([env._obs["base_ang_vel"], env._obs["gravity"]], axis=1)
+        for _ in range(3):
+            env.step_u(np.zeros((16, 12)))
+            previous, clean = clean, np.concatenate([env._obs["base_ang_vel"], env._obs["gravity"]], axis=1)
+        x = env.actor_input()
+        # one step late, then +-0.1 / +-0.05 of noise (gravity re-normalised)
+        assert np.abs(x[:, 0:3] - previous[:, 0:3]).max() <= 0.1 + 1e-6
+        assert np.abs(x[:, 0:3] - previous[:, 0:3]).max() > 0.01
+        np.testing.assert_allclose(np.linalg.norm(x[:, 3:6], axis=1), 1.0, atol=1e-5)
+        priv = env.get_observations()["critic"].numpy()[:, -PRIVILEGED_DIM:]
+        assert np.all(np.isfinite(priv))
+    finally:
+        env.close()
+
+
+def test_dagger_student_learns_the_teachers_actions(tiny_config, tmp_path):
+    cfg = tiny_config.replace(total_steps=8 * 8 * 12, dagger=tiny_config.dagger.__class__(
+        steps_per_iteration=8, buffer_size=2048, batch_size=128, epochs=10))
+    trainer = make_trainer(cfg, tmp_path, progress=False)
+    try:
+        first = trainer.collect()
+        trainer.fit()
+        figures = trainer.learn()
+        assert trainer.iteration == 12 and all(math.isfinite(v) for v in figures.values())
+        # fitting drives the error to the teacher's labels down from the untrained net's
+        assert figures["loss"] < 0.5 * first["student_mse"]
+        assert trainer.beta() < 1.0
+    finally:
+        trainer.close()
+    for name in ("latest.pt", "policy.pt", "config.json"):
+        assert (tmp_path / name).is_file()
+    slim = load_pupper_checkpoint(tmp_path / "policy.pt")
+    assert "train" not in slim and slim["meta"]["algorithm"] == "dagger" and slim["meta"]["train_steps"] == 768
+    PupperPolicy.load(tmp_path)  # a run directory loads its latest.pt
+
+
+def test_ppo_starts_from_the_student_and_resumes(trained_checkpoint, tmp_path):
+    cfg = saved_config(trained_checkpoint).replace(algorithm="ppo", total_steps=128 + 8 * 8 * 2, save_interval=1)
+    cfg = cfg.replace(ppo=cfg.ppo.__class__(num_steps_per_env=8, num_learning_epochs=1, num_mini_batches=2,
+                                            critic_warmup_iterations=1))
+    student = PupperPolicy.load(trained_checkpoint / "policy.pt").net
+    trainer = make_trainer(cfg, tmp_path, resume=trained_checkpoint, progress=False, command="gaitpref train B")
+    try:
+        obs = trainer.env.get_observations()
+        with torch.no_grad():
+            mean = torch.tanh(trainer.alg.actor(obs))
+            torch.testing.assert_close(mean, student(obs["actor"]))
+        actor_before = {k: v.clone() for k, v in trainer.alg.actor.mlp.state_dict().items()}
+        figures = trainer.learn()
+        assert figures["critic_warmup"] == 0.0 and all(math.isfinite(v) for v in figures.values())
+        assert any(k.startswith("reward/") for k in figures)
+        changed = any(not torch.equal(v, trainer.alg.actor.mlp.state_dict()[k]) for k, v in actor_before.items())
+        assert changed
+        # the input normalisation stays the student's
+        torch.testing.assert_close(trainer.alg.actor.obs_normalizer._mean[0], student.obs_mean)
+    finally:
+        trainer.close()
+    payload = load_pupper_checkpoint(tmp_path / "latest.pt")
+    assert payload["meta"]["algorithm"] == "ppo" and payload["train"]["steps"] == 256
+    assert "&&" in payload["meta"]["train_command"] or payload["meta"]["train_command"] == "gaitpref train B"
+    resumed = make_trainer(saved_config(tmp_path).replace(total_steps=256 + 64), tmp_path, resume=tmp_path,
+                           progress=False)
+    try:
+        assert resumed.iteration == payload["train"]["iteration"]
+        resumed.learn()
+        assert resumed.steps == 320
+    finally:
+        resumed.close()
