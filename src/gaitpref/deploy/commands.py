@@ -1,0 +1,159 @@
+"""omega -> what to tell a real Pupper v3: which controller to activate and what to publish.
+
+The robot has no omega input; omega reaches it through its own channels (pupper-v3.md 4.2,
+4.7, 4.8 and 9):
+- the gait is which of three NeuralController instances runs (`neural_controller_trot`,
+  `_pace`, `_bound`, one exported policy each, declared in the export's config.yaml);
+  switching is `/controller_manager/switch_controller` (controller_manager_msgs/srv/
+  SwitchController), activating one and deactivating the others, as the robot's joy_util_node
+  does (ros2_ws/src/joy_utils/src/estop_controller.cpp), best effort;
+- velocity v is `/cmd_vel` (geometry_msgs/msg/Twist) linear.x = v (m/s, forward); linear.y and
+  angular.z (yaw rate) are 0: omega asks to keep the heading;
+- pitch p (+ = nose up) is `/cmd_pose` (geometry_msgs/msg/Pose, only its orientation is read):
+  the rotation about body +y by -p, q = (x, y, z, w) = (0, -sin(p/2), 0, cos(p/2)). The
+  controller turns it into the "desired world z in the body frame" slots 9..11 of its
+  observation as quatRotate(q^-1, (0, 0, 1)) = (sin p, 0, cos p) (neural_controller.cpp),
+  which is what a body pitched nose-up by p sees (section 9 found this sign on the robot's
+  own published policy).
+
+The controller zeroes its velocity command when it is activated and keeps the last message
+of each topic, so the commands are sent after the switch. `robot_command` is the one
+mapping; the CLI (`gaitpref deploy`) and the web app print it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from gaitpref.task.omega import GAITS, Omega
+
+CONTROLLER_PREFIX = "neural_controller_"
+# the robot's own controllers that claim the same command interfaces (config.yaml joy_util_node
+# controller_names at 11b6d52): deactivated too, so that the switch cannot leave two running
+ROBOT_CONTROLLERS = ("neural_controller", "neural_controller_three_legged", "forward_kp_controller",
+                     "forward_kd_controller", "forward_position_controller")
+SWITCH_SERVICE = "/controller_manager/switch_controller"
+SWITCH_TYPE = "controller_manager_msgs/srv/SwitchController"
+BEST_EFFORT = 1  # SwitchController.srv: BEST_EFFORT=1, STRICT=2
+PUBLISH_RATE_HZ = 10  # re-sent: the robot keeps the last message, a restarted mux may not
+INIT_PLUS_FADE_S = 2.0  # config.yaml's init_duration + fade_in_duration for the exported controllers
+
+
+def controller_name(gait: str) -> str:
+    if gait not in GAITS:
+        raise ValueError(f"unknown gait {gait!r}")
+    return CONTROLLER_PREFIX + gait
+
+
+def pose_quaternion(pitch: float) -> dict[str, float]:
+    """/cmd_pose orientation (geometry_msgs/Quaternion) for a nose-up body pitch `pitch`."""
+    return {"x": 0.0, "y": -math.sin(pitch / 2), "z": 0.0, "w": math.cos(pitch / 2)}
+
+
+def desired_up_from_quaternion(q: dict[str, float]) -> np.ndarray:
+    """What neural_controller computes from a /cmd_pose orientation: (0, 0, 1) rotated by q^-1,
+    i.e. R(q)^T e_z, the third row of R(q)."""
+    x, y, z, w = (float(q[k]) for k in ("x", "y", "z", "w"))
+    n = math.sqrt(x * x + y * y + z * z + w * w)  # tf2 normalises in quatRotate
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+
+
+@dataclass(frozen=True)
+class RobotCommand:
+    omega: Omega  # as deployed: the one-hot gait
+    controller: str
+    deactivate: tuple[str, ...]
+    cmd_vel: dict
+    cmd_pose: dict
+
+    @property
+    def desired_up(self) -> np.ndarray:
+        return desired_up_from_quaternion(self.cmd_pose["orientation"])
+
+    def switch_command(self) -> str:
+        return f"ros2 control switch_controllers --activate {self.controller} --deactivate {' '.join(self.deactivate)}"
+
+    def service_call(self) -> str:
+        request = {"activate_controllers": [self.controller], "deactivate_controllers": list(self.deactivate),
+                   "strictness": BEST_EFFORT}
+        return f"ros2 service call {SWITCH_SERVICE} {SWITCH_TYPE} '{_yaml_flow(request)}'"
+
+    def publish_commands(self) -> list[str]:
+        return [f"ros2 topic pub -r {PUBLISH_RATE_HZ} /cmd_pose geometry_msgs/msg/Pose '{_yaml_flow(self.cmd_pose)}'",
+                f"ros2 topic pub -r {PUBLISH_RATE_HZ} /cmd_vel geometry_msgs/msg/Twist '{_yaml_flow(self.cmd_vel)}'"]
+
+    def stop_commands(self) -> list[str]:
+        return ["ros2 topic pub --once /cmd_vel geometry_msgs/msg/Twist '{}'",
+                "ros2 topic pub --once /emergency_stop std_msgs/msg/Empty '{}'"]
+
+    def to_json(self) -> dict:
+        return {
+            "format": "gaitpref-robot-command/1",
+            "omega": self.omega.to_list(),
+            "gait": self.omega.gait,
+            "controller": self.controller,
+            "deactivate": list(self.deactivate),
+            "switch_controller": {"service": SWITCH_SERVICE, "type": SWITCH_TYPE,
+                                  "request": {"activate_controllers": [self.controller],
+                                              "deactivate_controllers": list(self.deactivate),
+                                              "strictness": BEST_EFFORT}},
+            "cmd_vel": {"topic": "/cmd_vel", "type": "geometry_msgs/msg/Twist", "msg": self.cmd_vel},
+            "cmd_pose": {"topic": "/cmd_pose", "type": "geometry_msgs/msg/Pose", "msg": self.cmd_pose},
+            "observation_desired_up": [round(float(v), 6) for v in self.desired_up],
+            "shell": [self.switch_command(), *self.publish_commands()],
+            "stop": self.stop_commands(),
+        }
+
+    def text(self) -> str:
+        o = self.omega
+        up = ", ".join(f"{v:.4f}" for v in self.desired_up)
+        lines = [
+            f"omega (deployed) {', '.join(f'{v:g}' for v in o.to_list())}: {o.gait}, "
+            f"{o.velocity:+.3f} m/s, pitch {o.pitch:+.3f} rad ({'nose up' if o.pitch > 0 else 'nose down' if o.pitch < 0 else 'level'})",
+            "",
+            f"1. activate controller {self.controller} (and deactivate the others):",
+            f"   {self.switch_command()}",
+            "   or, as the robot's joy_util_node does it:",
+            f"   {self.service_call()}",
+            "",
+            f"2. then send the commands (the controller zeroes them on activation; it moves to the "
+            f"default pose and fades the policy in over the next {INIT_PLUS_FADE_S:g} s):",
+            *(f"   {line}" for line in self.publish_commands()),
+            f"   (the policy then sees desired world z in the body frame = ({up}))",
+            "",
+            "3. stop: Ctrl-C the publishers, then",
+            *(f"   {line}" for line in self.stop_commands()),
+        ]
+        return "\n".join(lines)
+
+
+def robot_command(omega: Omega | str | Sequence[float]) -> RobotCommand:
+    """The robot command for an omega (raw or deployed; the gait with the largest weight runs)."""
+    if isinstance(omega, str):
+        omega = Omega.parse(omega)
+    elif not isinstance(omega, Omega):
+        omega = Omega.from_sequence(omega)
+    deployed = omega.deployed()
+    controller = controller_name(deployed.gait)
+    others = tuple(controller_name(g) for g in GAITS if g != deployed.gait) + ROBOT_CONTROLLERS
+    cmd_vel = {"linear": {"x": float(deployed.velocity), "y": 0.0, "z": 0.0},
+               "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
+    cmd_pose = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": pose_quaternion(float(deployed.pitch))}
+    return RobotCommand(deployed, controller, others, cmd_vel, cmd_pose)
+
+
+def _yaml_flow(value) -> str:
+    """A ROS 2 CLI message argument (YAML flow style); floats keep full precision."""
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_yaml_flow(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_yaml_flow(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(0.0 if value == 0 else value)  # no "-0.0"
+    return json.dumps(value) if isinstance(value, str) and not value.replace("_", "").isalnum() else str(value)
