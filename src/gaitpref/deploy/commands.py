@@ -50,9 +50,15 @@ def controller_name(gait: str) -> str:
     return CONTROLLER_PREFIX + gait
 
 
+def policy_file(gait: str) -> str:
+    """The exported policy JSON of a gait's controller (its config.yaml model_path)."""
+    controller_name(gait)
+    return f"policy_{gait}.json"
+
+
 def pose_quaternion(pitch: float) -> dict[str, float]:
     """/cmd_pose orientation (geometry_msgs/Quaternion) for a nose-up body pitch `pitch`."""
-    return {"x": 0.0, "y": -math.sin(pitch / 2), "z": 0.0, "w": math.cos(pitch / 2)}
+    return {"x": 0.0, "y": 0.0 - math.sin(pitch / 2), "z": 0.0, "w": math.cos(pitch / 2)}
 
 
 def desired_up_from_quaternion(q: dict[str, float]) -> np.ndarray:
@@ -89,6 +95,8 @@ class RobotCommand:
                 f"ros2 topic pub -r {PUBLISH_RATE_HZ} /cmd_vel geometry_msgs/msg/Twist '{_yaml_flow(self.cmd_vel)}'"]
 
     def stop_commands(self) -> list[str]:
+        """Stand still; then the e-stop (every controller sends zero kp, damping only: the robot
+        sinks to the ground)."""
         return ["ros2 topic pub --once /cmd_vel geometry_msgs/msg/Twist '{}'",
                 "ros2 topic pub --once /emergency_stop std_msgs/msg/Empty '{}'"]
 
@@ -127,8 +135,10 @@ class RobotCommand:
             *(f"   {line}" for line in self.publish_commands()),
             f"   (the policy then sees desired world z in the body frame = ({up}))",
             "",
-            "3. stop: Ctrl-C the publishers, then",
-            *(f"   {line}" for line in self.stop_commands()),
+            "3. stop: Ctrl-C the publishers, then stand still with",
+            f"   {self.stop_commands()[0]}",
+            "   or e-stop (zero kp, damping only: the robot sinks to the ground)",
+            f"   {self.stop_commands()[1]}",
         ]
         return "\n".join(lines)
 

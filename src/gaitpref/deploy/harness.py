@@ -43,14 +43,16 @@ from __future__ import annotations
 import copy
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Sequence
 
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from gaitpref.deploy.commands import RobotCommand, desired_up_from_quaternion
-from gaitpref.deploy.policy_json import FRAME, NUM_JOINTS, RobotPolicy
+from gaitpref.deploy.commands import RobotCommand, desired_up_from_quaternion, policy_file, robot_command
+from gaitpref.deploy.policy_json import (FRAME, NUM_JOINTS, ControllerParams, PolicyJsonError, RobotPolicy,
+                                         load_policy)
 from gaitpref.errors import GaitprefError
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
@@ -393,3 +395,33 @@ def run(policies: Sequence[RobotPolicy], commands: Sequence[RobotCommand], secon
                    unstable=np.bool_(ended_unstable[i]), estop=np.bool_(loop.estop[i]))
         records.append(rec)
     return records
+
+
+def load_policies(path: Path | str, gaits: Sequence[str], params: ControllerParams = ControllerParams()
+                  ) -> dict[str, RobotPolicy]:
+    """gait -> checked policy: from an export directory (policy_<gait>.json each), or one
+    JSON file run for every gait asked for (e.g. the robot's own published trot policy)."""
+    path = Path(path)
+    if path.is_file():
+        policy = load_policy(path, params)
+        return {g: policy for g in gaits}
+    if not path.is_dir():
+        raise PolicyJsonError(f"--pupper-json {str(path)!r} is neither a policy JSON nor an export directory")
+    missing = [policy_file(g) for g in gaits if not (path / policy_file(g)).is_file()]
+    if missing:
+        raise PolicyJsonError(f"{str(path)!r} lacks {', '.join(missing)} (write them with "
+                              f"`gaitpref export CHECKPOINT --format pupper --out {path}`)")
+    return {g: load_policy(path / policy_file(g), params) for g in gaits}
+
+
+def json_runner(policies: dict[str, RobotPolicy], latency: Latency = Latency(), board_limits: bool = True):
+    """A gaitpref.train.evaluate runner: each omega on its gait's policy, through the robot's
+    commands for that omega, under the condition's EnvConfig."""
+    latency = latency.validate()
+
+    def run_batch(omegas, seconds, seed, env):
+        deployed = [o.deployed() for o in omegas]
+        config = HarnessConfig(latency=latency, board_limits=board_limits, env=env)
+        return run([policies[o.gait] for o in deployed], [robot_command(o) for o in deployed], seconds, config, seed)
+
+    return run_batch

@@ -36,10 +36,10 @@ from typing import Any
 import numpy as np
 
 from gaitpref.errors import ConfigError
+from gaitpref.robot.model import DEFAULT_POSE, JOINT_NAMES
 
 FRAME = 36  # kSingleObservationSize in neural_controller.hpp
 NUM_JOINTS = 12  # kActionSize
-JOINT_NAMES = tuple(f"leg_{leg}_{j}" for leg in ("front_r", "front_l", "back_r", "back_l") for j in (1, 2, 3))
 ACTIVATIONS = ("tanh", "relu", "sigmoid", "softmax", "elu")  # RTNeural's createActivation
 DENSE_TYPES = ("dense", "time-distributed-dense")
 OTHER_RTNEURAL_TYPES = ("conv1d", "conv2d", "gru", "lstm", "prelu", "batchnorm", "batchnorm2d")
@@ -62,7 +62,7 @@ class ControllerParams:
     fade_in_duration: float = 1.0  # config.yaml neural_controller (s)
     init_kps: tuple[float, ...] = (7.5,) * NUM_JOINTS  # config.yaml
     init_kds: tuple[float, ...] = (0.25,) * NUM_JOINTS  # config.yaml
-    default_joint_pos: tuple[float, ...] = (0.26, 0.0, -0.52, -0.26, 0.0, 0.52) * 2  # config.yaml
+    default_joint_pos: tuple[float, ...] = tuple(DEFAULT_POSE)  # config.yaml's, the model's default pose
     gain_multiplier: float = 1.0  # config.yaml
     estop_kd: float = 0.1  # config.yaml neural_controller
     max_body_angle: float = 1.5  # config.yaml (rad)

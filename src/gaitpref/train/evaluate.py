@@ -1,11 +1,18 @@
 """Evaluation of any policy on the full grid: all three gaits over velocity
 {-0.5, -0.25, 0, 0.25, 0.5} x pitch {-0.3, 0, 0.3} (45 omegas) plus random omegas, under
 nominal conditions and with pushes and per-robot floor friction, scored like the foundation
-contract (10 s rollouts, figures after the first second, `gaitpref.rollout.summarize`)."""
+contract (10 s rollouts, figures after the first second, `gaitpref.rollout.summarize`).
+
+Any policy runs through a `runner(omegas, seconds, seed, env_config) -> records`: by default
+`rollout_batch` on a Policy (the training's env), or the robot harness on exported policy
+JSONs (`gaitpref.deploy.harness.json_runner`), whose records have the same keys. Each result
+keeps the |heading drift| in rad/s (`yaw`: summarize()'s yaw_rate of a robot told to go
+straight)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -45,33 +52,52 @@ class Result:
     pitch_err: float
     gait_match: float
     fell: bool
+    yaw: float = 0.0  # |mean heading drift| rad/s
+    margin: float = 0.0  # commanded gait's agreement minus the best other gait's
+    seed: int = 0
 
 
-def evaluate(policy_factory, conditions=("nominal", "pushes"), n_random: int = 15, seconds: float = 10.0,
-             seed: int = 0, gaits=GAITS) -> list[Result]:
+Runner = Callable[[Sequence[Omega], float, int, EnvConfig], list]
+
+
+def rollout_runner(policy_factory) -> Runner:
     """`policy_factory()` returns a fresh Policy (policies keep per-robot state)."""
-    grid, rand = grid_omegas(gaits), random_omegas(n_random, seed + 1000, gaits)
-    omegas = grid + rand
-    labels = ["grid"] * len(grid) + ["random"] * len(rand)
+    def run(omegas, seconds, seed, env):
+        return rollout_batch(omegas, RolloutSpec(seconds=seconds, seed=seed, env=env), policy=policy_factory())
+    return run
+
+
+def evaluate(policy_factory=None, conditions=("nominal", "pushes"), n_random: int = 15, seconds: float = 10.0,
+             seed: int = 0, gaits=GAITS, *, seeds: Sequence[int] | None = None,
+             runner: Runner | None = None) -> list[Result]:
+    """The grid and `n_random` random omegas (drawn from seed + 1000) under each condition, for
+    `seed` or each of `seeds`; a Policy factory or a `runner` runs them."""
+    runner = runner or rollout_runner(policy_factory)
     results = []
-    for cond in conditions:
-        spec = RolloutSpec(seconds=seconds, seed=seed, env=CONDITIONS[cond])
-        records = rollout_batch(omegas, spec, policy=policy_factory())
-        for omega, label, rec in zip(omegas, labels, records):
-            s = summarize(rec, omega)
-            results.append(Result(cond, label, omega, abs(s["mean_velocity"] - omega.velocity),
-                                  abs(s["mean_pitch"] - omega.pitch), s["gait_match"][omega.gait], s["fell"]))
+    for s_ in (seeds if seeds is not None else (seed,)):
+        grid, rand = grid_omegas(gaits), random_omegas(n_random, s_ + 1000, gaits)
+        omegas = grid + rand
+        labels = ["grid"] * len(grid) + ["random"] * len(rand)
+        for cond in conditions:
+            records = runner(omegas, seconds, s_, CONDITIONS[cond])
+            for omega, label, rec in zip(omegas, labels, records):
+                s = summarize(rec, omega)
+                results.append(Result(cond, label, omega, abs(s["mean_velocity"] - omega.velocity),
+                                      abs(s["mean_pitch"] - omega.pitch), s["gait_match"][omega.gait], s["fell"],
+                                      abs(s["yaw_rate"]), s["gait_margin"], s_))
     return results
 
 
 def aggregate(results: list[Result]) -> dict[str, float]:
     if not results:
         return {"n": 0, "vel_err": float("nan"), "pitch_err": float("nan"), "gait_match": float("nan"),
-                "fall_rate": float("nan")}
+                "yaw": float("nan"), "margin": float("nan"), "fall_rate": float("nan")}
     return {"n": len(results),
             "vel_err": float(np.mean([r.vel_err for r in results])),
             "pitch_err": float(np.mean([r.pitch_err for r in results])),
             "gait_match": float(np.mean([r.gait_match for r in results])),
+            "yaw": float(np.mean([r.yaw for r in results])),
+            "margin": float(np.mean([r.margin for r in results])),
             "fall_rate": float(np.mean([r.fell for r in results]))}
 
 
@@ -82,7 +108,7 @@ def table(results: list[Result], title: str = "") -> str:
     conditions = list(dict.fromkeys(r.condition for r in results))
     w = max([9, *map(len, conditions)])
     lines.append(f"{'condition':<{w}} {'set':<6} {'gait':<5} {'n':>3} {'vel_err':>8} {'pitch_err':>9} "
-                 f"{'gait_match':>10} {'fall_rate':>9}")
+                 f"{'gait_match':>10} {'margin':>7} {'yaw':>7} {'fall_rate':>9}")
     for cond in conditions:
         for subset in ("grid", "random", "all"):
             for gait in (*GAITS, "all"):
@@ -92,15 +118,15 @@ def table(results: list[Result], title: str = "") -> str:
                     continue
                 a = aggregate(rows)
                 lines.append(f"{cond:<{w}} {subset:<6} {gait:<5} {a['n']:>3d} {a['vel_err']:>8.3f} "
-                             f"{a['pitch_err']:>9.3f} {a['gait_match']:>10.3f} {a['fall_rate']:>9.3f}")
+                             f"{a['pitch_err']:>9.3f} {a['gait_match']:>10.3f} {a['margin']:>7.3f} {a['yaw']:>7.4f} {a['fall_rate']:>9.3f}")
     return "\n".join(lines)
 
 
 def falls(results: list[Result]) -> list[str]:
-    return [f"{r.condition} {r.set} {r.omega}" for r in results if r.fell]
+    return [f"{r.condition} {r.set} {r.omega} seed {r.seed}" for r in results if r.fell]
 
 
 def final_line(results: list[Result]) -> str:
     a = aggregate(results)
     return (f"vel_err={a['vel_err']:.4f} pitch_err={a['pitch_err']:.4f} gait_match={a['gait_match']:.4f} "
-            f"fall_rate={a['fall_rate']:.4f}")
+            f"yaw={a['yaw']:.4f} fall_rate={a['fall_rate']:.4f}")

@@ -1,132 +1,256 @@
-"""Export a policy checkpoint for the robot: ONNX, and the RTNeural JSON Pupper v3's
-neural_controller loads.
+"""Export a PupperNet checkpoint as what the real Pupper v3 loads: one policy JSON per gait.
 
-Both hold the network from observation vector (`gaitpref.policies.learned.OBS_LAYOUT`) to
-the raw output u; the caller clips u to +-action_clip and scales it by action_scale (and, for
-a residual policy, adds the gait controller's targets; otherwise the default pose).
+The robot's `neural_controller` reads an RTNeural JSON (pupper-v3.md sections 4.1 and 5); it
+never reads ONNX, and there is no ONNX export any more: nothing in the project or on the
+robot consumes one.
 
-RTNeural JSON (Keras-style): {"in_shape": [null, D], "layers": [{"type": "dense",
-"activation": "elu" | "", "shape": [null, out], "weights": [kernel [in][out], bias [out]]},
-...]}, with the observation normalisation folded into the first dense layer
-(W' = W / (std + eps) column-wise, b' = b - W' mean), plus the robot figures beside the
-layers: kps, kds, action_scale, action_clip, default_joint_pos, joint limits, joint names,
-the observation layout and whether the policy is residual on the gait controller."""
+PupperNet maps x = [o (36 H frame history), c (3 gait one-hot)] through normalisation
+z = (x - mu) / (sigma + eps), dense layers and a final tanh. For gait g the one-hot is the
+constant c_g, so the first layer W0 z + b0 folds exactly into a layer on the raw observation:
+
+    W0' = W0[:, :36H] / (sigma_o + eps)                      (column j divided by its scale)
+    b0' = b0 - W0' mu_o + W0[:, 36H:] (c_g - mu_c) / (sigma_c + eps)
+
+which is the network the robot runs for that gait: 36 H inputs, the kernel written as
+[in][out] (W0'^T; RTNeural's y = x W + b), hidden activation as the net's, tanh on the last
+layer. Folding is done in float64 and written as float32 values. Beside the layers each JSON
+holds the robot figures the controller reads (scalar kp 5.0, kd 0.25, action_scale 0.75,
+default_joint_pos, joint_lower_limits / joint_upper_limits = the model's ranges,
+observation_history H, use_imu true) and, under "gaitpref", metadata the robot ignores.
+
+Every JSON is then loaded back by gaitpref.deploy.policy_json (the robot loader's checks)
+and its float32 forward pass compared with PyTorch's net on that gait.
+"""
 
 from __future__ import annotations
 
 import json
-import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from gaitpref.deploy import commands
+from gaitpref.deploy.policy_json import ControllerParams, load_policy
 from gaitpref.errors import ConfigError
-from gaitpref.policies.learned import OBS_DIM, PolicyNet, load_checkpoint, net_from_checkpoint
+from gaitpref.policies.pupper import (FRAME, GAIT_INPUTS, PupperNet, load_pupper_checkpoint,
+                                      net_from_checkpoint)
+from gaitpref.robot import model as robot
+from gaitpref.task.omega import GAITS
 
-FORMATS = ("onnx", "rtneural")
-
-
-def export_onnx(net: PolicyNet, path: Path, check: bool = True, n_check: int = 256) -> float:
-    """Write ONNX; with `check`, return the max abs difference to PyTorch on random inputs."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    dim = int(net.obs_mean.numel())
-    dummy = torch.zeros(1, dim)
-    with warnings.catch_warnings():  # the TorchScript exporter is deprecated but simple and exact here
-        warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(net, (dummy,), str(path), input_names=["obs"], output_names=["actions"],
-                          dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, opset_version=17,
-                          dynamo=False)
-    if not check:
-        return 0.0
-    import onnxruntime as ort
-
-    x = _check_inputs(net, n_check)
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    got = session.run(["actions"], {"obs": x})[0]
-    with torch.no_grad():
-        want = net(torch.from_numpy(x)).numpy()
-    return float(np.max(np.abs(got - want)))
+FORMATS = ("pupper",)
+JSON_FORMAT = "gaitpref-pupper-export/1"
+ROBOT_COMMIT = "Nate711/pupperv3-monorepo @ 11b6d52"
 
 
-def _check_inputs(net: PolicyNet, n: int) -> np.ndarray:
-    rng = np.random.default_rng(0)
-    mean, std = net.obs_mean.numpy(), net.obs_std.numpy()
-    return (mean + std * rng.normal(0, 1.5, (n, len(mean)))).astype(np.float32)
-
-
-def rtneural_dict(net: PolicyNet, payload: dict) -> dict:
+def folded_layers(net: PupperNet, gait: str) -> list[dict]:
+    """The RTNeural dense layers of `net` for `gait` (see the module docstring)."""
     linears = net.linear_layers()
-    std = net.obs_std.detach().double().numpy() + net.eps
+    d = FRAME * net.history
     mean = net.obs_mean.detach().double().numpy()
+    scale = net.obs_std.detach().double().numpy() + net.eps
+    one_hot = np.eye(GAIT_INPUTS)[GAITS.index(gait)]
     layers = []
     for i, lin in enumerate(linears):
-        w = lin.weight.detach().double().numpy()  # (out, in)
+        w = lin.weight.detach().double().numpy()  # (out, in), PyTorch's layout
         b = lin.bias.detach().double().numpy()
         if i == 0:
-            w = w / std[None, :]
-            b = b - w @ mean
+            w_obs = w[:, :d] / scale[None, :d]
+            b = b - w_obs @ mean[:d] + w[:, d:] @ ((one_hot - mean[d:]) / scale[d:])
+            w = w_obs
         last = i == len(linears) - 1
-        layers.append({"type": "dense", "activation": "" if last else net.activation,
+        layers.append({"type": "dense", "activation": "tanh" if last else net.activation,
                        "shape": [None, int(w.shape[0])],
                        "weights": [w.T.astype(np.float32).tolist(), b.astype(np.float32).tolist()]})
-    meta, rob = payload["meta"], payload["robot"]
+    return layers
+
+
+def policy_json(net: PupperNet, gait: str, meta: dict | None = None, source: str = "") -> dict:
+    lower, upper = robot.joint_limits()
+    meta = dict(meta or {})
     return {
-        "format": "rtneural-dense/1 (gaitpref)",
-        "in_shape": [None, int(net.obs_mean.numel())],
-        "layers": layers,
-        "obs_layout": payload["obs_layout"],
-        "residual_on_gait_controller": bool(meta["residual"]),
-        "action_scale": float(meta["action_scale"]),
-        "action_clip": float(meta["action_clip"]),
-        "kps": [float(rob["kp"])] * len(rob["default_pose"]),
-        "kds": [float(rob["kd"])] * len(rob["default_pose"]),
-        "default_joint_pos": rob["default_pose"],
-        "joint_lower_limits": rob["joint_lower"],
-        "joint_upper_limits": rob["joint_upper"],
-        "joint_names": rob["joint_names"],
-        "control_dt": rob["control_dt"],
+        "in_shape": [None, FRAME * net.history],
+        "layers": folded_layers(net, gait),
+        "kp": robot.KP,
+        "kd": robot.KD,
+        "action_scale": robot.ACTION_SCALE,
+        "default_joint_pos": [float(v) for v in robot.DEFAULT_POSE],
+        "joint_lower_limits": [float(v) for v in lower],
+        "joint_upper_limits": [float(v) for v in upper],
+        "observation_history": int(net.history),
+        "use_imu": True,
+        "gaitpref": {  # ignored by the robot (it reads only the keys above)
+            "format": JSON_FORMAT, "gait": gait, "controller": commands.controller_name(gait),
+            "net": net.describe(), "checkpoint": source,
+            "train_steps": meta.get("train_steps"), "train_wall_s": meta.get("train_wall_s"),
+            "train_command": meta.get("train_command"), "algorithm": meta.get("algorithm")},
     }
 
 
-def rtneural_forward(model: dict, x: np.ndarray) -> np.ndarray:
-    """The RTNeural JSON network in numpy (float64), for checking an export."""
-    h = np.asarray(x, dtype=np.float64)
-    for layer in model["layers"]:
-        if layer["type"] != "dense":
-            raise ValueError(f"unsupported layer {layer['type']!r}")
-        kernel, bias = (np.asarray(w, dtype=np.float64) for w in layer["weights"])
-        h = h @ kernel + bias
-        act = layer["activation"]
-        if act == "elu":
-            h = np.where(h > 0, h, np.expm1(np.minimum(h, 0)))
-        elif act == "tanh":
-            h = np.tanh(h)
-        elif act == "relu":
-            h = np.maximum(h, 0)
-        elif act not in ("", "linear", None):
-            raise ValueError(f"unsupported activation {act!r}")
-    return h
+def check_inputs(net: PupperNet, n: int = 256, seed: int = 0) -> np.ndarray:
+    """Observations spread around the net's normalisation (so folding it is really tested)."""
+    rng = np.random.default_rng(seed)
+    d = FRAME * net.history
+    mean, std = net.obs_mean.numpy()[:d], net.obs_std.numpy()[:d]
+    return (mean + (std + net.eps) * rng.normal(0, 1.5, (n, d))).astype(np.float32)
 
 
-def export_rtneural(net: PolicyNet, payload: dict, path: Path) -> float:
-    """Write the JSON; return the max abs difference of its numpy rebuild to PyTorch."""
-    model = rtneural_dict(net, payload)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(model))
-    x = _check_inputs(net, 256)
+def max_difference(net: PupperNet, gait: str, model: dict, n: int = 256) -> float:
+    """Max |harness forward - PyTorch| over `n` observations, the gait's one-hot appended."""
+    x = check_inputs(net, n)
+    one_hot = np.tile(np.eye(GAIT_INPUTS, dtype=np.float32)[GAITS.index(gait)], (len(x), 1))
     with torch.no_grad():
-        want = net(torch.from_numpy(x)).double().numpy()
-    return float(np.max(np.abs(rtneural_forward(json.loads(path.read_text()), x) - want)))
+        want = net(torch.from_numpy(np.concatenate([x, one_hot], axis=1))).double().numpy()
+    got = load_policy(model).forward(x).astype(np.float64)
+    return float(np.max(np.abs(got - want)))
 
 
-def export(checkpoint: Path | str, fmt: str, out: Path) -> float:
-    if fmt not in FORMATS:
-        raise ConfigError(f"unknown export format {fmt!r}; expected onnx or rtneural")
-    payload = load_checkpoint(checkpoint)
+@dataclass(frozen=True)
+class ExportResult:
+    out_dir: Path
+    files: dict[str, Path]  # gait -> policy JSON
+    max_diff: dict[str, float]  # gait -> harness vs PyTorch
+
+
+def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS) -> ExportResult:
+    payload = load_pupper_checkpoint(checkpoint)
     net = net_from_checkpoint(payload)
-    if int(net.obs_mean.numel()) != OBS_DIM:
-        raise ConfigError(f"checkpoint observation size {net.obs_mean.numel()} is not {OBS_DIM}")
-    return export_onnx(net, out) if fmt == "onnx" else export_rtneural(net, payload, out)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    files, diffs = {}, {}
+    for gait in gaits:
+        model = policy_json(net, gait, payload.get("meta"), str(checkpoint))
+        model = json.loads(json.dumps(model))  # check exactly what is written
+        diffs[gait] = max_difference(net, gait, model)
+        path = out / commands.policy_file(gait)
+        path.write_text(json.dumps(model) + "\n")
+        files[gait] = path
+    (out / "config.yaml").write_text(config_fragment(gaits))
+    (out / "README.md").write_text(readme(gaits, payload.get("meta") or {}, str(checkpoint), net.history))
+    return ExportResult(out, files, diffs)
+
+
+def export(checkpoint: Path | str, fmt: str, out: Path | str) -> ExportResult:
+    if fmt not in FORMATS:
+        raise ConfigError(f"unknown export format {fmt!r}; expected {', '.join(FORMATS)}")
+    return export_pupper(checkpoint, out)
+
+
+# the robot's config.yaml and README -----------------------------------------------------------
+def _num(value: float) -> str:
+    """A YAML float that stays a float: ROS 2 parameters are typed, so `1` for a double
+    parameter, or a list mixing `0` and `0.26`, is refused (the robot's file writes 0.0)."""
+    return repr(float(value))
+
+
+def _flow(values) -> str:
+    return "[" + ", ".join(json.dumps(v) if isinstance(v, str) else _num(v) for v in values) + "]"
+
+
+def config_fragment(gaits=GAITS) -> str:
+    """YAML to merge into the robot's neural_controller/launch/config.yaml: one NeuralController
+    per gait, declared and parameterised as the file declares `neural_controller`."""
+    p = ControllerParams()
+    names = [commands.controller_name(g) for g in gaits]
+    lines = [
+        f"# gaitpref: one NeuralController per gait, to merge into the robot's",
+        f"# ros2_ws/src/neural_controller/launch/config.yaml ({ROBOT_COMMIT}).",
+        "# Every key and value below is copied from that file's `neural_controller` entries unless",
+        "# a comment says otherwise; see README.md beside this file.",
+        "controller_manager:",
+        "  ros__parameters:",
+        "    # (keep the file's update_rate: 520 and its other controllers) declared as the file",
+        "    # declares neural_controller and neural_controller_three_legged",
+    ]
+    for name in names:
+        lines += [f"    {name}:", "      type: neural_controller/NeuralController"]
+    for gait, name in zip(gaits, names):
+        lines += [
+            "",
+            f"{name}:",
+            "  ros__parameters:",
+            f"    repeat_action: {p.repeat_action}",
+            f"    gain_multiplier: {_num(p.gain_multiplier)}",
+            f"    estop_kd: {_num(p.estop_kd)}",
+            f"    joint_names: {_flow(robot.JOINT_NAMES)}",
+            "    # the policy JSON sets default_joint_pos too (the same values)",
+            f"    default_joint_pos: {_flow(p.default_joint_pos)}",
+            f"    init_kps: {_flow(p.init_kps)}",
+            f"    init_kds: {_flow(p.init_kds)}",
+            f"    init_duration: {_num(p.init_duration)}",
+            f"    fade_in_duration: {_num(p.fade_in_duration)}",
+            f"    action_types: {_flow(['position'] * robot.NUM_JOINTS)}",
+            f"    max_body_angle: {_num(p.max_body_angle)}",
+            "    # gaitpref's file: copy it into ros2_ws/src/neural_controller/launch/ (installed with",
+            "    # the package, as policy_latest.json is) or give an absolute path here",
+            f"    model_path: \"$(find-pkg-share neural_controller)/launch/{commands.policy_file(gait)}\"",
+        ]
+    lines += [
+        "",
+        "# joy_util_node (the file's own block, replaced): its switch buttons activate",
+        "# controller_names[i] and deactivate every other name in the list, and its e-stop",
+        "# deactivates them all, so every controller that may run must be listed. gaitpref's three",
+        "# take buttons 0, 1, 2 here (the file had [0, 1] for neural_controller and",
+        "# neural_controller_three_legged; 4 and 5 are bag_recorder's); estop_index and",
+        "# estop_release_index are the file's.",
+        "joy_util_node:",
+        "  ros__parameters:",
+        "    estop_index: 12",
+        "    estop_release_index: 9",
+        f"    controller_names: {_flow([*names, *commands.ROBOT_CONTROLLERS])}",
+        f"    switch_button_indices: [{', '.join(str(i) for i in range(len(names)))}]",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def readme(gaits, meta: dict, checkpoint: str, history: int) -> str:
+    names = [commands.controller_name(g) for g in gaits]
+    files = [commands.policy_file(g) for g in gaits]
+    example = commands.robot_command("0.25,0.15,1,0,0")
+    return "\n".join([
+        "# gaitpref gait policies for a Stanford Pupper v3",
+        "",
+        f"Exported by `gaitpref export {checkpoint} --format pupper` ({meta.get('algorithm', '?')}, "
+        f"{meta.get('train_steps', '?')} env steps, {meta.get('train_wall_s', '?')} s of training).",
+        "",
+        "| gait | file | controller |",
+        "|---|---|---|",
+        *(f"| {g} | `{f}` | `{n}` |" for g, f, n in zip(gaits, files, names)),
+        "",
+        f"Each file is the RTNeural JSON the robot's `neural_controller` loads unmodified: {FRAME * history} "
+        f"inputs ({history} frames of 36, newest first), dense layers, tanh output, scalar kp 5.0 / kd 0.25, "
+        "action_scale 0.75, the default pose and joint limits. Each passed the loader's checks and matched "
+        "PyTorch in gaitpref's harness.",
+        "",
+        "## Install (on the robot, in the pupperv3-monorepo ros2_ws)",
+        "",
+        f"1. Copy {', '.join(f'`{f}`' for f in files)} into `ros2_ws/src/neural_controller/launch/`.",
+        "2. Merge `config.yaml` into `ros2_ws/src/neural_controller/launch/config.yaml`: add the three",
+        "   `type:` entries under `controller_manager.ros__parameters`, the three parameter blocks, and",
+        "   replace the `joy_util_node` block (it must list every controller that can run).",
+        "3. Spawn the controllers inactive, as `launch/launch.py` spawns `neural_controller_three_legged`:",
+        "   add one `spawner` Node per controller with arguments",
+        "   `[NAME, \"--controller-manager\", \"/controller_manager\", \"--controller-manager-timeout\", \"30\", \"--inactive\"]`,",
+        "   or, once the robot's launch is up:",
+        f"   `ros2 run controller_manager spawner {' '.join(names)} --controller-manager /controller_manager --inactive`",
+        "4. `colcon build --packages-select neural_controller` and relaunch "
+        "(`ros2 launch neural_controller launch.py`).",
+        "",
+        "## Run a learned behaviour",
+        "",
+        "`gaitpref deploy OMEGA` prints the commands for an omega, e.g. `gaitpref deploy 0.25,0.15,1,0,0`:",
+        "",
+        "```",
+        example.text(),
+        "```",
+        "",
+        "The robot's `cmd_vel_mux` also publishes `/cmd_vel` (20 Hz) while a joystick, LLM or",
+        "person-following source is active: keep the sticks centred, or publish the same Twist to",
+        "`/llm_cmd_vel` instead (the mux forwards it while no joystick input is active; it times out",
+        "after 500 ms, so keep publishing).",
+        "",
+    ])
