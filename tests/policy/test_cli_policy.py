@@ -23,8 +23,8 @@ def test_bad_checkpoint_path_subprocess(tmp_path):
 
 
 @pytest.mark.parametrize("argv,fragment", [
-    (["export", "{tmp}/missing.pt", "--format", "onnx", "--out", "{tmp}/x.onnx"], "does not exist"),
-    (["export", "{tmp}/junk.pt", "--format", "rtneural", "--out", "{tmp}/x.json"], "not readable"),
+    (["export", "{tmp}/missing.pt", "--format", "pupper", "--out", "{tmp}/x"], "does not exist"),
+    (["export", "{tmp}/junk.pt", "--out", "{tmp}/x"], "not readable"),
     (["train", "--resume", "{tmp}/missing"], "does not exist"),
     (["train", "--config", "{tmp}/missing.toml"], "does not exist"),
     (["train", "--steps", "0"], "--steps must be"),
@@ -36,10 +36,10 @@ def test_cli_errors_are_one_line(capsys, tmp_path, argv, fragment):
 
 
 def test_export_cli(capsys, trained_checkpoint, tmp_path):
-    assert main(["export", str(trained_checkpoint / "policy.pt"), "--format", "rtneural",
-                 "--out", str(tmp_path / "p.json")]) == 0
+    assert main(["export", str(trained_checkpoint / "policy.pt"), "--format", "pupper",
+                 "--out", str(tmp_path / "out")]) == 0
     assert "max abs diff" in capsys.readouterr().out
-    assert (tmp_path / "p.json").is_file()
+    assert (tmp_path / "out" / "policy_trot.json").is_file()
 
 
 def test_eval_policy_cli_small(capsys, trained_checkpoint):

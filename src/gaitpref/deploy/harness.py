@@ -5,7 +5,7 @@ Each robot runs what the real one runs after `switch_controllers` activates its 
 
 - controller manager at 520 Hz; the controller's `update` interpolates the joint targets
   linearly from the pose at activation to `default_joint_pos` over `init_duration` with
-  init_kps 7.5 / init_kds 0.25, then runs the policy on every 10th tick (52 Hz, 19.2 ms);
+  init_kps 7.5 / init_kds 0.25, then runs the policy on every 10th tick (52 Hz, 19.23 ms);
   commands hold in between;
 - at each policy tick it writes the newest frame's slots 0..23 (body angular velocity from
   the IMU, gravity R^T (0, 0, -1) from the IMU orientation, the /cmd_vel command vx, vy, yaw
@@ -18,8 +18,8 @@ Each robot runs what the real one runs after `switch_controllers` activates its 
 - tilt e-stop: -g_z < cos(max_body_angle) sets kp 0 and kd estop_kd for good (a fall here).
 
 The robot's hardware around it, as its training or its board models it:
-- physics: 5 steps of 3.846 ms (1/260 s) per 19.2 ms policy tick, the MJCF's solver otherwise
-  (its 4 ms timestep would not divide 19.2 ms); the startup interpolation is applied at every
+- physics: 5 steps of 3.846 ms (1/260 s) per 19.23 ms (1/52 s) policy tick, the MJCF's solver
+  otherwise (its 4 ms timestep would not divide the tick); the startup interpolation is applied at every
   other 520 Hz tick (each physics step);
 - latency as the robot's training draws it, independently at every policy tick
   (pupperv3-mjx `sample_lagged_value`, ai/rl/conf latency_distribution [0.2, 0.8],
@@ -30,7 +30,7 @@ The robot's hardware around it, as its training or its board models it:
   pupper_v3_description/description/components.xacro): kp clamped to [0, 10], kd to [0, 1],
   and with kp > 0 the target to the soft limits, 0.1 rad inside the model's ranges.
 
-Records are gaitpref.sim.record's, one entry per policy tick (dt = 19.2 ms), from the first
+Records are gaitpref.sim.record's, one entry per policy tick (dt = 1/52 s), from the first
 tick after the fade-in (a robot that fell earlier keeps its ticks from the first policy tick).
 A record ends at a fall, as rollout_batch's do. Conditions (pushes, randomisation, fall
 thresholds, contact threshold, joint noise at start) are read from an EnvConfig, so that
@@ -273,7 +273,7 @@ class ControllerLoop:
 
     def policy_tick(self, m: int) -> np.ndarray:
         """Policy tick m (0 = the first after the startup move): observe, infer, command, then
-        19.2 ms of physics. Returns unstable."""
+        one tick (1/52 s) of physics. Returns unstable."""
         time = (self.first_tick + m * self.params.repeat_action) * self.tick_dt
         fade = min(max(time - self.params.init_duration, 0.0) / self.params.fade_in_duration, 1.0)
         quat, gyro = self.imu()
