@@ -63,7 +63,10 @@ class ControllerConfig:
     # damping (with the roll-rate damping below) took pace misses 17 -> 0 over seeds 0-3
     pitch_rate_feedback: float | tuple[float, float, float] = (0.00194, 0.0025, 0.005)
     pitch_integral_gain: float = 0.6
-    roll_feedback: float = 0.15
+    # leg length per rad of roll. Not for pace: its body rocks onto each supporting pair by
+    # design, and fighting that cost speed and rhythm (backward 0.34 -> 0.49 m/s, agreement
+    # 0.65 -> 0.93 at -0.5 m/s / -0.3 rad with 0)
+    roll_feedback: float | tuple[float, float, float] = (0.15, 0.0, 0.15)
     # leg length per rad/s of roll rate (left legs shorten while the left side rises): damps
     # the pace's cycle-to-cycle sideways rocking onto the supporting pair, which spread the
     # touchdowns over several steps at +-0.5 m/s. Sensitive: 0.003-0.004 added falls

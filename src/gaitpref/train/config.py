@@ -64,7 +64,12 @@ class DaggerSettings:
     teacher's actions are the labels, and the student is fitted to the aggregated data."""
 
     steps_per_iteration: int = 50
-    beta_start: float = 1.0  # share of robots the teacher drives, decaying linearly
+    # "step": at every step each robot is driven by the teacher with probability beta, which
+    # keeps the gait's rhythm locked to the teacher's clock (the student has none: a student
+    # left to drive drifts in phase and the teacher's labels stop agreeing with its history);
+    # "robot": a beta share of robots is driven by the teacher for the whole iteration
+    mixing: str = "step"
+    beta_start: float = 1.0  # chance / share of the teacher driving, decaying linearly
     beta_end: float = 0.0
     beta_decay_iterations: int = 40
     buffer_size: int = 400_000  # samples kept (oldest dropped)
@@ -149,6 +154,8 @@ class TrainConfig:
         d = self.dagger
         if not (0 <= d.beta_end <= 1 and 0 <= d.beta_start <= 1) or d.buffer_size < d.batch_size:
             raise ConfigError("dagger: betas must be in [0, 1] and buffer_size >= batch_size")
+        if d.mixing not in ("step", "robot"):
+            raise ConfigError(f"dagger.mixing must be step or robot, got {d.mixing!r}")
         return self
 
 

@@ -1,8 +1,8 @@
 """DAgger: distil the gait controller into the clock-free, robot-format gait policy.
 
-Each iteration, every robot takes `steps_per_iteration` control steps; a share beta of them
-(drawn anew each iteration, beta decaying linearly from beta_start to beta_end) is driven
-by the teacher (gaitpref.policies.controller, which sees the true state and its own clock),
+Each iteration, every robot takes `steps_per_iteration` control steps, each step driven by
+the teacher with probability beta (or, with `mixing = "robot"`, a share beta of robots for
+the whole iteration; beta decays linearly from beta_start to beta_end) (gaitpref.policies.controller, which sees the true state and its own clock),
 the rest by the student (gaitpref.policies.pupper.PupperNet, which sees only the robot's
 observation history). At every visited state the teacher's action, as the robot's action
 u = (target - default) / 0.75, is the label; the student is fitted to all labels collected
@@ -83,10 +83,14 @@ class DaggerTrainer:
 
     def collect(self) -> dict[str, float]:
         env, n = self.env, self.env.num_envs
-        teacher_driven = self._rng.random(n) < self.beta()
-        disagreement = 0.0
+        beta, per_step = self.beta(), self.config.dagger.mixing == "step"
+        teacher_driven = self._rng.random(n) < beta
+        disagreement = driven = 0.0
         steps = self.config.dagger.steps_per_iteration
         for _ in range(steps):
+            if per_step:
+                teacher_driven = self._rng.random(n) < beta
+            driven += float(teacher_driven.mean())
             x = env.actor_input()
             label = env.targets_to_u(env.teacher_targets())
             with torch.no_grad():
@@ -94,7 +98,7 @@ class DaggerTrainer:
             disagreement += float(np.mean((student - label) ** 2))
             self._store(x, label.astype(np.float32))
             env.step_u(np.where(teacher_driven[:, None], label, student))
-        return {"beta": float(teacher_driven.mean()), "student_mse": disagreement / steps}
+        return {"beta": driven / steps, "student_mse": disagreement / steps}
 
     def _set_normalisation(self) -> None:
         data = torch.from_numpy(self.inputs[:self.size])
