@@ -8,6 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
+from gaitpref.cli.checks import non_negative_int, prepare_output_file
 from gaitpref.errors import ConfigError
 
 
@@ -27,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--random", type=int, default=15, help="random omegas besides the grid")
     parser.add_argument("--seconds", type=float, default=10.0,
                         help="seconds per rollout (in the harness: after the startup move and fade-in)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--seeds", help="comma list of seeds (overrides --seed), e.g. 0,1,2")
     parser.add_argument("--json", type=Path, help="also write every result here")
 
@@ -88,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     if (args.policy is None) == (args.pupper_json is None):
         raise ConfigError("give a policy (checkpoint, controller, learned) or --pupper-json DIR, not both")
     seeds = parse_seeds(args)
+    if args.json:
+        prepare_output_file(args.json, "--json")
     if args.pupper_json is not None:
         from gaitpref.deploy.harness import json_runner, load_policies
 
@@ -105,7 +108,6 @@ def run(args: argparse.Namespace) -> int:
     for line in falls(results):
         print(f"fell: {line}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps([{"condition": r.condition, "set": r.set, "omega": r.omega.to_list(),
                                           "seed": r.seed, "vel_err": r.vel_err, "pitch_err": r.pitch_err,
                                           "gait_match": r.gait_match, "margin": r.margin, "yaw": r.yaw,
