@@ -4,7 +4,9 @@ packages, so an API change there is fixed here.
 
 Rollouts are stored as files named by content hash under `<data_dir>/rollouts/<hash>/`:
 trajectory.npz (the full record), poses.json (browser playback), summary.json and, once
-rendered, video.mp4."""
+rendered, video.mp4. A rollout is written whole into `.tmp-<hash>-<pid>-<random>/` and renamed
+into place, so `<hash>/` either holds all three files or does not exist; a start sweeps the
+temp directories of dead processes (a SIGKILL mid-write) and stale render temps."""
 
 from __future__ import annotations
 
@@ -13,7 +15,8 @@ import json
 import logging
 import math
 import os
-import queue
+import secrets
+import shutil
 import threading
 import time
 from dataclasses import dataclass
@@ -48,10 +51,44 @@ class Learned:
     seconds: float
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+TMP_PREFIX = ".tmp-"
+STALE_RENDER_S = 600  # a render temp this old belongs to no live render (one takes seconds)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def sweep_rollouts(rollout_dir: Path) -> int:
+    """Remove what interrupted writes left: temp directories whose writer is dead, rollout
+    directories without their summary (written last by servers before the temp-and-rename
+    scheme), and old render temps. The number of entries removed."""
+    removed = 0
+    now_s = time.time()
+    for entry in os.scandir(rollout_dir):
+        path = Path(entry.path)
+        if entry.name.startswith(TMP_PREFIX):
+            parts = entry.name.split("-")
+            pid = int(parts[2]) if len(parts) > 3 and parts[2].isdigit() else None
+            if pid is None or pid == os.getpid() or not _pid_alive(pid):
+                shutil.rmtree(path, ignore_errors=True)
+                removed += 1
+        elif entry.is_dir() and _valid_hash(entry.name):
+            if not (path / "summary.json").exists():
+                shutil.rmtree(path, ignore_errors=True)
+                removed += 1
+                continue
+            for f in path.iterdir():
+                if "tmp" in f.name and now_s - f.stat().st_mtime > STALE_RENDER_S:
+                    f.unlink(missing_ok=True)
+                    removed += 1
+    return removed
 
 
 def content_hash(record: dict[str, np.ndarray]) -> str:
@@ -68,10 +105,15 @@ class Pipeline:
     """Holds what must stay loaded (the embedder, the generators, the policy) for a server."""
 
     def __init__(self, data_dir: Path, backend: str = "offline", policy: str = "controller",
-                 seconds: float = ROLLOUT_SECONDS, videos: bool = True) -> None:
+                 seconds: float = ROLLOUT_SECONDS, render_queue=None) -> None:
+        """render_queue: where background MP4 renders are queued (the app's Store); None
+        renders none in the background (they are still made on request)."""
         self.data_dir = Path(data_dir)
         self.rollout_dir = self.data_dir / "rollouts"
         self.rollout_dir.mkdir(parents=True, exist_ok=True)
+        swept = sweep_rollouts(self.rollout_dir)
+        if swept:
+            log.warning("removed %d unfinished rollout write(s) left by a stop", swept)
         self.default_backend = backend
         self.policy_name = policy
         self.seconds = float(seconds)
@@ -80,7 +122,7 @@ class Pipeline:
         self._compute = threading.Lock()  # one simulation / fit at a time: 2 cores, no thrash
         self._embedder = None
         self._policy = None
-        self.videos = VideoRenderer(self.rollout_dir) if videos else None
+        self.videos = None if render_queue is None else VideoRenderer(self.rollout_dir, render_queue)
 
     # set-up -------------------------------------------------------------------------------
     def warm_up(self) -> None:
@@ -177,7 +219,6 @@ class Pipeline:
     # rollouts -----------------------------------------------------------------------------
     def simulate(self, omegas: Sequence[Omega], seed: int = 0) -> list[StoredRollout]:
         from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
-        from gaitpref.sim.record import save_record
 
         with self._compute:
             records = rollout_batch(list(omegas), RolloutSpec(seconds=self.seconds, seed=seed,
@@ -191,18 +232,35 @@ class Pipeline:
                 if summary_path.exists():
                     summary = json.loads(summary_path.read_text())
                 else:
-                    directory.mkdir(parents=True, exist_ok=True)
-                    save_record(record, directory / "trajectory.npz")
-                    poses = poses_from_qpos(record["qpos"], float(record["dt"]),
-                                            contacts=record["contacts"])
-                    _atomic_write(directory / "poses.json", json.dumps(poses, separators=(",", ":")))
                     summary = summarize(record, omega)
-                    _atomic_write(summary_path, json.dumps(summary, indent=1))  # written last
+                    self._write_rollout(directory, record, summary)
                 stored.append(StoredRollout(digest, omega, summary, directory))
         if self.videos:
-            for s in stored:
-                self.videos.enqueue(s.hash)
+            self.videos.enqueue([s.hash for s in stored])
         return stored
+
+    def _write_rollout(self, directory: Path, record: dict, summary: dict) -> None:
+        """All of a rollout's files, written in a private temp directory renamed into place."""
+        from gaitpref.sim.record import save_record
+
+        name = f"{TMP_PREFIX}{directory.name}-{os.getpid()}-{secrets.token_hex(4)}"
+        tmp = self.rollout_dir / name
+        tmp.mkdir()
+        try:
+            save_record(record, tmp / "trajectory.npz")
+            poses = poses_from_qpos(record["qpos"], float(record["dt"]),
+                                    contacts=record["contacts"])
+            (tmp / "poses.json").write_text(json.dumps(poses, separators=(",", ":")))
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=1))
+            try:
+                os.rename(tmp, directory)
+            except OSError:  # there already: the same content (a race) or an old half directory
+                if not (directory / "summary.json").exists():
+                    shutil.rmtree(directory)
+                    os.rename(tmp, directory)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
 
     def rollout_exists(self, digest: str) -> bool:
         return _valid_hash(digest) and (self.rollout_dir / digest / "summary.json").exists()
@@ -266,11 +324,14 @@ def render_video_file(directory: Path) -> Path:
 
 class VideoRenderer:
     """Renders MP4s for export and the user study in a background thread at the lowest CPU
-    priority, so playback latency is unaffected."""
+    priority, so playback latency is unaffected. The queue is a table of the app's database
+    (Store.queue_renders), so a stop loses no pending render: the next start resumes them."""
 
-    def __init__(self, rollout_dir: Path) -> None:
+    def __init__(self, rollout_dir: Path, store) -> None:
         self.rollout_dir = rollout_dir
-        self._queue: queue.Queue[str | None] = queue.Queue()
+        self.store = store
+        self._wake = threading.Event()
+        self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
@@ -278,24 +339,30 @@ class VideoRenderer:
             self._thread = threading.Thread(target=self._run, name="gaitpref-video", daemon=True)
             self._thread.start()
 
-    def enqueue(self, digest: str) -> None:
-        self._queue.put(digest)
+    def enqueue(self, digests: Sequence[str]) -> None:
+        todo = [d for d in digests if not (self.rollout_dir / d / "video.mp4").exists()]
+        if todo:
+            self.store.queue_renders(todo)
+            self._wake.set()
 
     def stop(self) -> None:
-        if self._thread is not None:
-            self._queue.put(None)
+        self._stop.set()
+        self._wake.set()
 
     def _run(self) -> None:
         try:
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
         except (AttributeError, OSError):
             pass
-        while True:
-            digest = self._queue.get()
+        while not self._stop.is_set():
+            digest = self.store.next_render()
             if digest is None:
-                return
+                self._wake.wait(timeout=30)
+                self._wake.clear()
+                continue
             time.sleep(0.5)  # let the request that queued it finish first
             try:
                 render_video_file(self.rollout_dir / digest)
             except Exception as exc:  # video is optional; playback never depends on it
                 log.warning("video for %s not rendered: %s", digest, exc)
+            self.store.render_done(digest)
