@@ -68,3 +68,23 @@ def test_reward_batches_over_trajectories_and_omegas():
     assert per_step.shape == (3, 40)
     single = reward(RewardFeatures(**{k: v[1] for k, v in vars(feats).items()}), omegas[1])
     assert torch.allclose(per_step[1], single)
+
+
+def test_a_trajectory_that_fell_is_padded_as_lying_still():
+    """Records end at a fall; stacked with longer ones, their features carry on as a robot
+    lying still (no velocity, gait, action or torque; pitch and heading held)."""
+    rng = np.random.default_rng(3)
+    whole = _random_features(rng)
+    fell = RewardFeatures(**{k: (v[:12] if k != "gait_agreement" else v[:12]) for k, v in vars(whole).items()})
+    stacked = RewardFeatures.stack([whole, fell])
+    assert stacked.forward_velocity.shape == (2, 40) and stacked.gait_agreement.shape == (2, 40, 3)
+    assert torch.all(stacked.forward_velocity[1, 12:] == 0) and torch.all(stacked.gait_agreement[1, 12:] == 0)
+    assert torch.all(stacked.pitch[1, 12:] == whole.pitch[11])
+    assert torch.equal(stacked.forward_velocity[0], whole.forward_velocity)
+    omega = torch.tensor([0.3, 0.0, 1, 0, 0], dtype=torch.float64)
+    walking = RewardFeatures(**vars(whole))
+    walking.forward_velocity = torch.full((40,), 0.3, dtype=torch.float64)
+    walking.gait_agreement = torch.ones(40, 3, dtype=torch.float64)
+    stopped_short = RewardFeatures(**{k: v[:12] for k, v in vars(walking).items()})
+    both = reward(RewardFeatures.stack([walking, stopped_short]), omega).sum(dim=-1)
+    assert both[1] < both[0]

@@ -5,7 +5,7 @@ published policy walking in our model through it."""
 import numpy as np
 import pytest
 
-from conftest import policy_doc
+from deploy_helpers import policy_doc
 from gaitpref.deploy.commands import robot_command
 from gaitpref.deploy.harness import (NO_LATENCY, ControllerLoop, HarnessConfig, HarnessError, Latency,
                                      json_runner, run)

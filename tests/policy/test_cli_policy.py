@@ -59,22 +59,24 @@ def test_sigterm_stops_training_with_a_resumable_checkpoint(tmp_path):
     from gaitpref.policies.pupper import load_pupper_checkpoint as load_checkpoint
 
     config = tmp_path / "tiny.toml"
-    config.write_text("total_steps = 100000000\nnum_envs = 8\nsave_interval = 1000\n"
+    config.write_text("total_steps = 100000000\nnum_envs = 8\nsave_interval = 3\n"
                       "[dagger]\nsteps_per_iteration = 8\nbuffer_size = 1024\nbatch_size = 64\n"
                       "[policy]\nhidden = [16]\ncritic_hidden = [16]\n")
     run = tmp_path / "run"
     proc = subprocess.Popen(CLI + ["train", "--config", str(config), "--out", str(run), "--no-progress"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 90
-    while not (run / "tb").is_dir() and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-    time.sleep(3.0)  # some iterations, none of them a periodic checkpoint (save_interval 1000)
+    # the first periodic checkpoint (iteration 3) shows the run is under way, on a loaded machine too
+    deadline = time.monotonic() + 120
+    while not (run / "model_00003.pt").is_file() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    assert (run / "model_00003.pt").is_file(), "training made no progress"
+    assert not (run / "policy.pt").exists()  # written only on the way out
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
     steps = load_checkpoint(run / "latest.pt")["train"]["steps"]
-    assert steps > 0 and (run / "policy.pt").is_file()
+    assert steps >= 3 * 64 and (run / "policy.pt").is_file()
     more = subprocess.run(CLI + ["train", "--resume", str(run), "--steps", str(steps + 64), "--no-progress"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=600)
     assert more.returncode == 0, more.stderr
     assert load_checkpoint(run / "latest.pt")["train"]["steps"] >= steps + 64

@@ -69,8 +69,8 @@ def parse_seeds(args: argparse.Namespace) -> list[int]:
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     except ValueError:
         raise ConfigError(f"--seeds must be a comma list of integers, got {args.seeds!r}") from None
-    if not seeds:
-        raise ConfigError("--seeds is empty")
+    if not seeds or min(seeds) < 0:
+        raise ConfigError(f"--seeds must be non-negative integers, got {args.seeds!r}")
     return seeds
 
 

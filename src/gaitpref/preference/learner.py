@@ -447,8 +447,9 @@ def trajectory_means(features: RewardFeatures, omega: torch.Tensor,
 # records -> features ------------------------------------------------------------------------
 def features_from_records(records: Sequence[dict[str, np.ndarray]], names: Sequence[str] | None = None
                           ) -> tuple[RewardFeatures, np.ndarray, int]:
-    """Stacked features (n, T) of rollouts recorded at one rate, truncated to the shortest
-    (T = its length), their candidate omegas (n, 5), and T."""
+    """Stacked features (n, T) of rollouts recorded at one rate, T the longest (a rollout that
+    fell ends there: its features carry on as a robot lying still, RewardFeatures.padded),
+    their candidate omegas (n, 5), and T."""
     if len(records) < 2:
         raise TrajectoryError(f"learning needs at least 2 rollouts, got {len(records)}")
     names = list(names) if names is not None else [f"rollout {i}" for i in range(len(records))]
@@ -458,21 +459,12 @@ def features_from_records(records: Sequence[dict[str, np.ndarray]], names: Seque
             raise TrajectoryError(f"{name} was recorded every {dt:g} s but {names[0]} every "
                                   f"{dts[0]:g} s; all rollouts must share one rate")
     lengths = [len(r["time"]) for r in records]
-    length = min(lengths)
+    length = max(lengths)
     if length < 2:
-        short = names[int(np.argmin(lengths))]
-        raise TrajectoryError(f"{short} has {length} steps; too short to compare")
-    feats = [RewardFeatures.from_record(_truncate(r, length)) for r in records]
+        raise TrajectoryError(f"{names[0]} has {length} steps; too short to compare")
+    feats = [RewardFeatures.from_record(r) for r in records]
     candidates = np.stack([np.asarray(r["omega"], dtype=np.float64).reshape(DIM) for r in records])
     return RewardFeatures.stack(feats), candidates, length
-
-
-def _truncate(record: dict[str, np.ndarray], length: int) -> dict[str, np.ndarray]:
-    if len(record["time"]) == length:
-        return record
-    from gaitpref.sim.record import slice_record
-
-    return slice_record(record, 0, length)
 
 
 def learn(records: Sequence[dict[str, np.ndarray]], ranking: Ranking,

@@ -87,8 +87,32 @@ class RewardFeatures:
             heading_error=as_t(np.mod(heading - ref + np.pi, 2 * np.pi) - np.pi),
         )
 
+    def padded(self, length: int) -> "RewardFeatures":
+        """The features of a trajectory that ended early (a record ends at a fall) carried on
+        to `length` steps as a robot lying still: no velocity, no gait, no action, torque or
+        body rate, pitch and heading as they were last. Scored so, a fall costs what the
+        remaining steps would have earned."""
+        missing = length - self.length
+        if missing <= 0:
+            return self
+
+        def extend(x: torch.Tensor, hold: bool) -> torch.Tensor:
+            time_axis = x.dim() - (2 if x is self.gait_agreement else 1)
+            shape = list(x.shape)
+            shape[time_axis] = missing
+            if hold:
+                last = x.narrow(time_axis, x.shape[time_axis] - 1, 1)
+                return torch.cat([x, last.expand(*shape)], dim=time_axis)
+            return torch.cat([x, x.new_zeros(shape)], dim=time_axis)
+
+        return RewardFeatures(**{f.name: extend(getattr(self, f.name), f.name in ("pitch", "heading_error"))
+                                 for f in fields(self)})
+
     @classmethod
     def stack(cls, items: list["RewardFeatures"]) -> "RewardFeatures":
+        """Stacked along a new leading axis; shorter trajectories padded as fallen (`padded`)."""
+        length = max(i.length for i in items)
+        items = [i.padded(length) for i in items]
         return cls(**{f.name: torch.stack([getattr(i, f.name) for i in items]) for f in fields(cls)})
 
     @property
