@@ -51,3 +51,30 @@ def forward_velocity(quat: np.ndarray, lin_vel_world: np.ndarray) -> np.ndarray:
 def lateral_velocity(quat: np.ndarray, lin_vel_world: np.ndarray) -> np.ndarray:
     h = heading(quat)
     return -lin_vel_world[..., 0] * np.sin(h) + lin_vel_world[..., 1] * np.cos(h)
+
+
+def wrap(angle: np.ndarray) -> np.ndarray:
+    """Angles to [-pi, pi)."""
+    return np.mod(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
+
+
+HEADING_MEMORY_S = 2.0  # the course reference follows the heading with this time constant
+
+
+def follow_heading(reference: np.ndarray, heading_now: np.ndarray, dt: float,
+                   memory_s: float = HEADING_MEMORY_S) -> np.ndarray:
+    """The course reference one step on: it follows the heading with time constant
+    `memory_s`, so its gap to the heading measures recent drift (about the drift rate times
+    `memory_s` for a steady turn) rather than every turn since the start."""
+    return wrap(reference + wrap(heading_now - reference) * (dt / memory_s))
+
+
+def course_references(heading_seq: np.ndarray, dt: float, memory_s: float = HEADING_MEMORY_S) -> np.ndarray:
+    """The reference before each step of a heading sequence (..., T), from the first heading."""
+    heading_seq = np.asarray(heading_seq, dtype=np.float64)
+    out = np.empty_like(heading_seq)
+    ref = heading_seq[..., 0]
+    for t in range(heading_seq.shape[-1]):
+        out[..., t] = ref
+        ref = follow_heading(ref, heading_seq[..., t], dt, memory_s)
+    return out

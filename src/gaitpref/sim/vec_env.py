@@ -126,7 +126,7 @@ class PupperVecEnv:
         self.last_action = np.tile(robot.DEFAULT_POSE, (n, 1))
         self.contacts = np.zeros((n, 4))
         self.torque = np.zeros((n, 12))
-        self.heading_ref = np.zeros(n)  # heading at reset: omega asks to keep it
+        self.heading_ref = np.zeros(n)  # the course reference (kinematics.follow_heading)
         self._next_push = np.full(n, np.inf)
         self._out_state = np.zeros((n, self.substeps, self._nstate))
         self._out_sensor = np.zeros((n, self.substeps, base_model.nsensordata))
@@ -219,6 +219,7 @@ class PupperVecEnv:
         rew = np.zeros(self.num_envs)
         if self.config.compute_reward:
             rew = self._reward(record, prev_action, info)
+            self.heading_ref = kin.follow_heading(self.heading_ref, kin.heading(obs["base_quat"]), self.control_dt)
         fell = self.fallen(obs)
         terminated = fell | unstable
         truncated = (self.steps >= self.max_steps) & ~terminated

@@ -14,7 +14,9 @@ joint targets, tau the joint torques, w the body rates and psi the heading:
     velocity     -(v - omega_v)^2                 pitch       -(theta - omega_pitch)^2
     gait         sum_g omega_g c_g                action_rate -|a_t - a_{t-1}|^2
     torque       -|tau|^2                         body_rate   -(w_roll^2 + w_yaw^2)
-    heading      -(psi - psi_0)^2, psi_0 the heading at the start (omega asks for no turn)
+    heading      -(psi - psi_ref)^2: omega asks for no turn; psi_ref follows psi with a 2 s time
+                 constant (gaitpref.sim.kinematics.follow_heading), so the term measures the
+                 drift of the last seconds and stays bounded by the drift rate
 
 Only the first three depend on omega, linearly in the gait weights and quadratically in
 velocity and pitch.
@@ -42,7 +44,7 @@ class RewardWeights:
     action_rate: float = 0.02
     torque: float = 0.002
     body_rate: float = 0.01  # roll and yaw rates: wobble
-    heading: float = 1.0  # 0.17 rad (10 degrees) off course costs 0.03 per step
+    heading: float = 4.0  # a 0.03 rad/s drift (0.06 rad off the reference) costs 0.014 per step
 
 
 @dataclass
@@ -55,7 +57,7 @@ class RewardFeatures:
     action_rate: torch.Tensor  # (..., T) sum of squared joint-target changes, rad^2
     torque: torch.Tensor  # (..., T) sum of squared joint torques, (N m)^2
     body_rate: torch.Tensor  # (..., T) roll^2 + yaw^2 rate, (rad/s)^2
-    heading_error: torch.Tensor  # (..., T) rad from the starting heading, wrapped to +-pi
+    heading_error: torch.Tensor  # (..., T) rad from the course reference, wrapped to +-pi
 
     @classmethod
     def from_record(cls, record: dict[str, np.ndarray], gait_shifts: dict[str, float] | None = None,
@@ -64,9 +66,9 @@ class RewardFeatures:
         """From a trajectory record (see `gaitpref.sim.record`), arrays (..., T, ...).
 
         A whole recording scores each gait at its best phase shift and takes the previous
-        action and the reference heading from its own first step; the environment passes
-        its steps (T = 1) with the gait patterns on its own clock (`gait_shifts` all 0), the
-        targets before the step and the heading at reset."""
+        action and the course reference (kinematics.course_references) from its own steps; the
+        environment passes its steps (T = 1) with the gait patterns on its own clock
+        (`gait_shifts` all 0), the targets before the step and its course reference."""
         actions = np.asarray(record["action"], dtype=np.float64)
         if prev_action is None:
             prev = np.concatenate([actions[..., :1, :], actions[..., :-1, :]], axis=-2)
@@ -74,7 +76,11 @@ class RewardFeatures:
             prev = np.asarray(prev_action, dtype=np.float64).reshape(actions.shape)
         ang = np.asarray(record["base_ang_vel"], dtype=np.float64)
         heading = kin.heading(np.asarray(record["base_quat"], dtype=np.float64))
-        ref = heading[..., :1] if heading_ref is None else np.asarray(heading_ref, dtype=np.float64)[..., None]
+        if heading_ref is None:
+            dt = float(np.mean(np.diff(np.asarray(record["time"], dtype=np.float64), axis=-1))) if heading.shape[-1] > 1 else 0.02
+            ref = kin.course_references(heading, dt)
+        else:
+            ref = np.asarray(heading_ref, dtype=np.float64)[..., None]
         agreement = gait_agreement_features(record["contacts"], record["time"], gait_shifts)
         as_t = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64), dtype=dtype)  # noqa: E731
         return cls(
@@ -84,7 +90,7 @@ class RewardFeatures:
             action_rate=as_t(np.sum((actions - prev) ** 2, axis=-1)),
             torque=as_t(np.sum(np.asarray(record["torque"], dtype=np.float64) ** 2, axis=-1)),
             body_rate=as_t(ang[..., 0] ** 2 + ang[..., 2] ** 2),
-            heading_error=as_t(np.mod(heading - ref + np.pi, 2 * np.pi) - np.pi),
+            heading_error=as_t(kin.wrap(heading - ref)),
         )
 
     def padded(self, length: int) -> "RewardFeatures":
