@@ -35,13 +35,13 @@ _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 class ControllerConfig:
     # every numeric field but ramp_s takes a float (every gait) or a (trot, pace, bound)
     # tuple, see _per_gait: the gaits load the legs differently
-    height: float | tuple[float, float, float] = (0.122, 0.125, 0.125)  # nominal foot depth below the hips
+    height: float | tuple[float, float, float] = (0.122, 0.131, 0.125)  # nominal foot depth below the hips
     crouch_at_max_pitch: float | tuple[float, float, float] = (0.0246, 0.02, 0.02)  # lower the body a little at pitch = +0.3 (nose up)
     # and at pitch = -0.3 (nose down): lower hips reach further forward within the hip stop,
     # which the front feet need when nose-down. Trot at -0.5 m/s / -0.3 rad: -0.16 -> -0.41
     # m/s with 0.045 (the same crouch nose-up cost agreement: 0.54 at -0.5 / +0.3)
     crouch_at_max_nose_down: float | tuple[float, float, float] = (0.0244, 0.02, 0.02)
-    lift: float | tuple[float, float, float] = (0.0289, 0.035, 0.03)  # swing height per gait
+    lift: float | tuple[float, float, float] = (0.0289, 0.0422, 0.03)  # swing height per gait
     # fraction of the swing by which the foot's height profile ends early (see act). Trot:
     # misses 8 -> 6 on seeds 0 and 1 (the v = -0.25 row passes); pace and bound: no clear gain
     touchdown_early: float | tuple[float, float, float] = (0.235, 0.0, 0.0)
@@ -53,7 +53,7 @@ class ControllerConfig:
     # m/s the integral may add to the stride. Trot: a longer commanded stride than the soft
     # servos can follow made it slower (limit 0.35: 7 misses), so its speed error is closed
     # with ground force instead (speed_force_gain); misses 4 -> 1 on seed 0, 3 -> 1 on seed 1
-    speed_integral_limit: float | tuple[float, float, float] = (0.1, 0.3, 0.15)
+    speed_integral_limit: float | tuple[float, float, float] = (0.1, 0.436, 0.15)
     speed_feedback: float = 0.15  # foot placement per m/s of speed error
     lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
     pitch_feedback: float = 0.15  # leg length per rad of pitch error
@@ -61,7 +61,7 @@ class ControllerConfig:
     # the air (falls 2 -> 1 on seed 0, 1 -> 0 on seed 1); not needed by trot. Pace rocks fore-aft
     # too at speed (the front and rear foot of a side touched down steps apart): a little
     # damping (with the roll-rate damping below) took pace misses 17 -> 0 over seeds 0-3
-    pitch_rate_feedback: float | tuple[float, float, float] = (0.00194, 0.0025, 0.005)
+    pitch_rate_feedback: float | tuple[float, float, float] = (0.00194, 0.00225, 0.005)
     pitch_integral_gain: float = 0.6
     # leg length per rad of roll. Not for pace: its body rocks onto each supporting pair by
     # design, and fighting that cost speed and rhythm (backward 0.34 -> 0.49 m/s, agreement
@@ -70,14 +70,14 @@ class ControllerConfig:
     # leg length per rad/s of roll rate (left legs shorten while the left side rises): damps
     # the pace's cycle-to-cycle sideways rocking onto the supporting pair, which spread the
     # touchdowns over several steps at +-0.5 m/s. Sensitive: 0.003-0.004 added falls
-    roll_rate_feedback: float | tuple[float, float, float] = (0.0, 0.002, 0.0)
+    roll_rate_feedback: float | tuple[float, float, float] = (0.0, 0.00143, 0.0)
     # heading hold (omega has no turn: the heading at reset is kept). A turn-rate command
     # from the heading error, clipped, turns the stance feet's stroke about the body centre
     # (each stance foot sweeps with -(v + w x r)) and adds a yaw torque through the stance
     # feet's tangential ground forces (N m per rad/s of turn-rate error)
-    heading_gain: float = 2.0  # rad/s of turn command per rad of heading error
+    heading_gain: float | tuple[float, float, float] = (2.0, 2.01, 2.0)  # rad/s of turn command per rad of heading error
     max_turn_rate: float = 0.5  # rad/s
-    yaw_torque_gain: float | tuple[float, float, float] = 0.5
+    yaw_torque_gain: float | tuple[float, float, float] = (0.5, 0.347, 0.5)
     load_compensation: float = 1.5
     stance_width: float = 0.0
     # fraction of the body pitch the feet are kept gravity-vertical for: the hips' forward
@@ -89,7 +89,7 @@ class ControllerConfig:
     # body was carried at about half the commanded speed
     # Bound: 18 with the rear push (the +0.25 m/s row was slow): misses 5 -> 2 over seeds 0-3
     # (17 and 20 each gave 6-7 and a fall: sensitive)
-    drive_force: float | tuple[float, float, float] = (10.7, 10.0, 18.0)  # N per m/s, forward
+    drive_force: float | tuple[float, float, float] = (10.7, 9.12, 18.0)  # N per m/s, forward
     # added to drive_force when walking forward nose-down, in full at pitch -0.3 rad (scaled by
     # the commanded nose-down pitch): the front feet lack forward reach then (hip stop). Bound
     # 16 (8 at its -0.15 rad): +0.25 m/s / -0.15 rad speed +0.104 -> +0.175 on seed 0, misses
@@ -99,26 +99,26 @@ class ControllerConfig:
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
-    drive_force_backward: float | tuple[float, float, float] = (19.5, 10.0, 10.0)
+    drive_force_backward: float | tuple[float, float, float] = (19.5, 10.6, 10.0)
     # N per m/s of speed error. Bound: 40 (and a 15 N per m/s forward drive) took its misses
     # 17 -> 13 over seeds 0-3 (the +0.25 m/s row gets closer to its speed), no falls
-    speed_force_gain: float | tuple[float, float, float] = (50.6, 20.0, 40.0)
+    speed_force_gain: float | tuple[float, float, float] = (50.6, 20.1, 40.0)
     # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
     # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
-    sway: tuple[float, float, float] = (0.0, 0.6, 0.6)
-    sway_lead: float = 0.25  # cycles of anticipation: the body needs time to get there
+    sway: float | tuple[float, float, float] = (0.0, 0.489, 0.6)
+    sway_lead: float | tuple[float, float, float] = (0.25, 0.372, 0.25)  # cycles of anticipation: the body needs time to get there
     # the lagging swing foot lands short: pull its target forward mid-swing
-    swing_overshoot: float | tuple[float, float, float] = (0.698, 0.5, 0.5)
+    swing_overshoot: float | tuple[float, float, float] = (0.698, 0.435, 0.5)
     # the same when walking backward: the knees point back, so the backward swing is not the
     # forward one mirrored. Pace at -0.25 m/s: agreement 0.64-0.86 -> 0.84-0.92 with 0
-    swing_overshoot_backward: float | tuple[float, float, float] = (0.698, 0.0, 0.5)
+    swing_overshoot_backward: float | tuple[float, float, float] = (0.698, -0.0181, 0.5)
     # shorter stances at speed leave the soft servos more time to swing the leg through;
     # the contact pattern shifts a little (agreement costs about the same fraction). Not for
     # pace: there the shorter stance cut its speed (0.25 -> 0.13 m/s) rather than helping
     duty_drop_at_max_speed: float | tuple[float, float, float] = (0.0548, 0.0, 0.1)
     # fraction of the kd/kp damping lag fed forward (see act). Pace: speed short 0.19 -> 0.06
     # (seed 1) and no falls; bound: no falls on seeds 0 and 1; trot: no clear gain
-    velocity_feedforward: float | tuple[float, float, float] = (-0.00546, 0.35, 0.35)
+    velocity_feedforward: float | tuple[float, float, float] = (-0.00546, 0.348, 0.35)
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
     # bound: a pitch oscillation at the gait cycle (rad amplitude) added to the pitch target,
     # nose-up peak at gait phase pitch_wave_peak (mid front swing: the front pair lifts from
