@@ -1,5 +1,6 @@
-"""`gaitpref bench train`: env steps per second of PPO training (rollout collection with the
-residual policy, plus the PPO update) for a short run; last line `train_steps_per_s=<x>`."""
+"""`gaitpref bench train`: env steps per second of PPO training of the robot-format gait
+policy (rollout collection in the robot's observation, plus the PPO update) for a short run;
+last line `train_steps_per_s=<x>`."""
 
 from __future__ import annotations
 
@@ -14,11 +15,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=4, help="measured PPO iterations")
     parser.add_argument("--steps-per-env", type=int, default=24)
     args = parser.parse_args(argv or [])
+    from threadpoolctl import threadpool_limits
+
     from gaitpref.train.config import PPOSettings, TrainConfig
     from gaitpref.train.runner import Trainer
 
+    threadpool_limits(limits=1, user_api="blas")  # as `gaitpref train` runs
+
     n = args.envs * args.steps_per_env
-    cfg = TrainConfig(total_steps=n, num_envs=args.envs, save_interval=10**9,
+    cfg = TrainConfig(algorithm="ppo", total_steps=n, num_envs=args.envs, save_interval=10**9,
                       ppo=PPOSettings(num_steps_per_env=args.steps_per_env))
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, tmp, progress=False)

@@ -35,7 +35,7 @@ class EnvSettings:
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
     velocity_bonus_sigma: float = 0.1  # m/s
-    gait_bonus: float = 0.0  # + this x the commanded gait's windowed contact agreement
+    gait_bonus: float = 0.0  # + this x the commanded gait's windowed agreement over the best other's
     reward_scale: float = 0.1
 
 

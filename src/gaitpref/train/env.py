@@ -17,7 +17,8 @@ PupperVecEnv, seen as the robot sees it.
 - Reward: the env's r_omega terms (gait on the env's clock replaced by the clock-free
   `gait_window` agreement: each gait's pattern at the phase shift that best fits the feet's
   last `gait_window_s`, since the policy sees no clock), minus `fall_penalty` at a fall, plus
-  `gait_bonus` x the commanded gait's windowed agreement and `velocity_bonus` x
+  `gait_bonus` x the commanded gait's windowed agreement minus the best other gait's (all
+  four feet down agrees with every gait alike: standing still earns no bonus), and `velocity_bonus` x
   exp(-((v - omega_v) / sigma)^2), times `reward_scale`; each term logged as reward/<name>.
 - The env resets finished robots in the same step; their new omegas are drawn here.
 - `teacher_targets()` gives the gait controller's targets for the current state (DAgger).
@@ -230,8 +231,9 @@ class PupperTrainEnv(_RslVecEnv):
         commanded = windowed[np.arange(self.num_envs), gait]
         v, pitch = feats.forward_velocity[:, 0].numpy(), feats.pitch[:, 0].numpy()
         terms["fall"] = -e.fall_penalty * terminated
-        if e.gait_bonus:
-            terms["gait_bonus"] = e.gait_bonus * commanded
+        if e.gait_bonus:  # the commanded gait's lead over the best other: standing still earns nothing
+            others = np.where(np.eye(len(GAITS), dtype=bool)[gait], -np.inf, windowed).max(axis=1)
+            terms["gait_bonus"] = e.gait_bonus * (commanded - others)
         if e.velocity_bonus:
             terms["velocity_bonus"] = e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
         total = sum(terms.values())
