@@ -177,7 +177,7 @@ class Settings:
     data_dir: Path
     db_path: Path | None = None
     backend: str = "offline"
-    policy: str = "learned"  # the shipped PPO policy; "controller": the gait controller alone
+    policy: str = "controller"  # the gait controller; "learned": the shipped robot-format gait policy
     seconds: float = 10.0
     videos: bool = True
     max_queue: int = 8  # requests admitted to the compute path at once (one computes)

@@ -34,8 +34,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "user data directory)")
     parser.add_argument("--backend", choices=BACKENDS, default="offline",
                         help="candidate generator (default offline: the embedded prior)")
-    parser.add_argument("--policy", choices=("controller", "learned"), default="learned",
-                        help="policy that plays each omega (default learned: the shipped PPO policy, which meets the full-grid contract)")
+    parser.add_argument("--policy", choices=("controller", "learned"), default="controller",
+                        help="policy that plays each omega (default controller: the gait controller; learned: the "
+                             "shipped robot-format gait policy, the one `gaitpref export` writes for the robot)")
     parser.add_argument("--seconds", type=float, default=10.0,
                         help="length of each rollout in seconds (default 10)")
     parser.add_argument("--no-videos", action="store_true",
