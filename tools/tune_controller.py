@@ -10,7 +10,10 @@ environment. The score is a sum of hinge deficits that asks for 0.03 of margin o
 threshold (velocity, pitch, contact agreement, agreement margin), a heading drift of at most
 0.015 rad/s, and no falls (10 each); bound also scores the policy grid's faster, steeper cells
 for falls and rough tracking, since the learned policy is taught from this controller there.
-Prints the best setting per generation; --out writes it as JSON ControllerConfig overrides
+With --median, each cell's figures are the contract's seed statistic over the `--reps`
+rollouts (median; a fall on any counts) and every generation is scored on the same seed, so
+the search sees the contract test's verdict, not one noisy draw. Prints the best setting per
+generation; --out writes it as JSON ControllerConfig overrides
 (tuple fields with only this gait's entry changed)."""
 
 from __future__ import annotations
@@ -23,12 +26,13 @@ import time
 
 import numpy as np
 
-from gaitpref.policies.contract import GRIDS, MIN_MARGIN, PITCH_TOLERANCE, grid_omegas, velocity_tolerance
+from gaitpref.policies.contract import (GRIDS, MIN_MARGIN, PITCH_TOLERANCE, grid_omegas, seed_statistic,
+                                       velocity_tolerance)
 from gaitpref.policies.controller import ControllerConfig, GaitController
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 from gaitpref.task.omega import GAITS, Omega
 
-MARGIN = 0.03
+MARGIN = 0.04  # issue 11 asks for 0.03; a little more so the verdict holds on other seeds
 YAW_LIMIT = 0.015
 EXTRA_VELOCITIES = (-0.5, -0.25, 0.0, 0.25, 0.5)
 EXTRA_PITCHES = (-0.3, 0.0, 0.3)
@@ -97,7 +101,7 @@ def with_values(base: ControllerConfig, gait: str, names: list[str], values) -> 
     return dataclasses.replace(base, **changes)
 
 
-def score(configs: list[ControllerConfig], gait: str, reps: int, seed: int) -> list[float]:
+def score(configs: list[ControllerConfig], gait: str, reps: int, seed: int, median: bool = False) -> list[float]:
     grid = cells(gait)
     omegas = [o for o, _ in grid for _ in range(reps)] * len(configs)
     records = rollout_batch(omegas, RolloutSpec(seconds=10.0, seed=seed),
@@ -106,7 +110,14 @@ def score(configs: list[ControllerConfig], gait: str, reps: int, seed: int) -> l
     out = []
     for c in range(len(configs)):
         total = 0.0
-        for j, rec in enumerate(records[c * per:(c + 1) * per]):
+        mine = records[c * per:(c + 1) * per]
+        if median:
+            for k, (omega, in_contract) in enumerate(grid):
+                stat = seed_statistic([summarize(r, omega) for r in mine[k * reps:(k + 1) * reps]])
+                total += deficit(omega, stat, in_contract)
+            out.append(total)
+            continue
+        for j, rec in enumerate(mine):
             omega, in_contract = grid[j // reps]
             total += deficit(omega, summarize(rec, omega), in_contract)
         out.append(total / reps)
@@ -123,6 +134,7 @@ def main() -> int:
     ap.add_argument("--pop", type=int, default=10)
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--sigma", type=float, default=0.3, help="initial step, as a fraction of each value")
+    ap.add_argument("--median", action="store_true", help="score the seed statistic on one fixed seed")
     ap.add_argument("--start", help="JSON ControllerConfig overrides to start from")
     ap.add_argument("--out")
     args = ap.parse_args()
@@ -134,13 +146,13 @@ def main() -> int:
                    for n in names])
     scale = np.maximum(np.abs(x0), [SCALE_FLOOR.get(n, 0.02) for n in names])  # in units of each value's size
     es = cma.CMAEvolutionStrategy(np.zeros(len(names)), args.sigma, {"popsize": args.pop, "seed": 1, "verbose": -9})
-    best = (score([base], args.gait, args.reps, 0)[0], x0)
+    best = (score([base], args.gait, args.reps, 0, args.median)[0], x0)
     print(f"start score {best[0]:.3f} {dict(zip(names, np.round(x0, 4).tolist()))}", flush=True)
     for gen in range(args.gens):
         t0 = time.time()
         zs = es.ask()
         configs = [with_values(base, args.gait, names, x0 + scale * z) for z in zs]
-        scores = score(configs, args.gait, args.reps, gen + 1)
+        scores = score(configs, args.gait, args.reps, 0 if args.median else gen + 1, args.median)
         es.tell(zs, scores)
         i = int(np.argmin(scores))
         if scores[i] < best[0]:

@@ -1,11 +1,13 @@
-"""The grid contract every policy must meet (issue #2). 10 s rollouts, seed 0, one batch per
-gait; each cell is its own test so a report names exactly what misses."""
+"""The grid contract every policy must meet (issue #2), judged as gaitpref.policies.contract
+states it: each cell over CONTRACT_SEEDS (five 10 s rollouts, one batch per gait and seed), a
+fall on any seed fails it, the other figures are medians. Each cell is its own test so a report
+names exactly what misses; tools/contract_margins.py --statistic prints how far each clears."""
 
 import functools
 
 import pytest
 
-from gaitpref.policies.contract import GRIDS, contract_problems, grid_omegas
+from gaitpref.policies.contract import CONTRACT_SEEDS, GRIDS, contract_problems, grid_omegas, seed_statistic
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 from gaitpref.task.omega import Omega
 
@@ -17,8 +19,10 @@ KNOWN_GAPS: dict = {}
 @functools.lru_cache(maxsize=None)
 def grid_results(gait: str, policy: str = "controller") -> dict[tuple[float, float], dict]:
     omegas = grid_omegas(gait)
-    records = rollout_batch(omegas, RolloutSpec(seconds=10.0, seed=0, policy=policy))
-    return {(o.velocity, o.pitch): summarize(r) for o, r in zip(omegas, records)}
+    per_seed = [[summarize(r, o) for o, r in zip(omegas, rollout_batch(omegas, RolloutSpec(seconds=10.0, seed=seed,
+                                                                                            policy=policy)))]
+                for seed in CONTRACT_SEEDS]
+    return {(o.velocity, o.pitch): seed_statistic([runs[i] for runs in per_seed]) for i, o in enumerate(omegas)}
 
 
 def _cells():
@@ -36,3 +40,15 @@ def test_controller_meets_the_grid_contract(gait, velocity, pitch):
     summary = grid_results(gait)[(velocity, pitch)]
     problems = contract_problems(Omega.make(velocity, pitch, gait), summary)
     assert not problems, f"{gait} v={velocity:+} pitch={pitch:+}: {', '.join(problems)}"
+
+
+def test_seed_statistic_fails_a_cell_on_any_fall_and_takes_medians():
+    def run(v, fell=False):
+        return {"fell": fell, "mean_velocity": v, "mean_pitch": 0.0, "yaw_rate": v / 10,
+                "gait_match": {"trot": v, "pace": 0.5, "bound": 0.5}, "gait_margin": v - 0.5}
+
+    stat = seed_statistic([run(0.1), run(0.9), run(0.2), run(0.3, fell=True), run(0.25)])
+    assert stat["fell"] is True
+    assert stat["mean_velocity"] == pytest.approx(0.25) and stat["gait_match"]["trot"] == pytest.approx(0.25)
+    assert stat["yaw_rate"] == pytest.approx(0.025) and stat["gait_margin"] == pytest.approx(-0.25)
+    assert seed_statistic([run(0.1), run(0.2)])["fell"] is False

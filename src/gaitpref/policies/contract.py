@@ -2,11 +2,20 @@
 summary must show: no fall; mean velocity and pitch within tolerance; the commanded gait's
 contact agreement above its floor and MIN_MARGIN above every other gait's; the heading held
 (|yaw_rate|, the mean drift, within YAW_TOLERANCE: omega asks for no turn). Used by the
-contract test and by tools/controller_grid.py and tools/contract_margins.py."""
+contract test and by tools/controller_grid.py and tools/contract_margins.py.
+
+Each cell is judged on CONTRACT_SEEDS, five 10 s rollouts with their own initial-pose noise:
+a fall on any of them fails the cell; every other figure is the median over the five
+(`seed_statistic`). One rollout per cell sat within 0.01 of a threshold at the fastest cells,
+where the gait's own step-to-step variation moves a 10 s mean by a few hundredths from seed to
+seed, so a single seed's pass on one CPU did not mean a pass on another; the median of five
+keeps that variation out of the verdict while a fall still counts wherever it happens."""
 
 from __future__ import annotations
 
-from gaitpref.task.omega import Omega
+import numpy as np
+
+from gaitpref.task.omega import GAITS, Omega
 
 GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], float]] = {
     # gait: (velocities, pitches, contact-agreement floor)
@@ -17,6 +26,7 @@ GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], float]] = {
 PITCH_TOLERANCE = 0.06
 MIN_MARGIN = 0.1
 YAW_TOLERANCE = 0.03  # rad/s; the robot's own published policy holds 0.004-0.016 in this model
+CONTRACT_SEEDS = (0, 1, 2, 3, 4)
 
 
 def grid_omegas(gait: str) -> list[Omega]:
@@ -28,6 +38,23 @@ def velocity_tolerance(gait: str, velocity: float) -> float:
     if gait == "bound":
         return 0.12
     return 0.12 if gait == "pace" and abs(velocity) == 0.5 else 0.08
+
+
+def seed_statistic(summaries: list[dict]) -> dict:
+    """One summary for a cell from its rollouts over seeds: fell if any fell, every other
+    contract figure the median (the module docstring says why)."""
+    def median(key: str) -> float:
+        return float(np.median([s[key] for s in summaries]))
+
+    return {
+        "fell": any(s["fell"] for s in summaries),
+        "mean_velocity": median("mean_velocity"),
+        "mean_pitch": median("mean_pitch"),
+        "yaw_rate": median("yaw_rate"),
+        "gait_match": {g: float(np.median([s["gait_match"][g] for s in summaries])) for g in GAITS},
+        "gait_margin": median("gait_margin"),
+        "seeds": len(summaries),
+    }
 
 
 def contract_problems(omega: Omega, summary: dict) -> list[str]:
