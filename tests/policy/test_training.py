@@ -136,31 +136,3 @@ def test_ppo_starts_from_the_student_and_resumes(trained_checkpoint, tmp_path):
         assert resumed.steps == 320
     finally:
         resumed.close()
-
-
-def test_dagger_teacher_clock_follows_the_rhythm_the_feet_show(tiny_config, tmp_path):
-    """With the teacher driving on its own clock the follower stays near zero; when the feet
-    walk half a cycle off (the teacher's clock shifted by hand), the follower finds the shift."""
-    from gaitpref.train.dagger import DaggerTrainer
-
-    cfg = tiny_config.replace(env=EnvSettings(push_interval_s=0.0, obs_noise=0.0, imu_latency_p=0.0,
-                                              randomisation=Randomisation(), omega_resample_s=0.0,
-                                              episode_seconds=20.0))
-    trainer = DaggerTrainer(cfg, tmp_path, progress=False)
-    try:
-        env = trainer.env
-        env.omega[:] = [0.2, 0.0, 1, 0, 0]
-        env.env.set_omega(env.omega)
-        shifted = np.zeros(env.num_envs)
-        shifted[4:] = 0.5  # half of the robots walk half a trot cycle off the clock
-        for _ in range(200):
-            env.teacher().clock_offset = shifted
-            env.step_u(env.targets_to_u(env.teacher_targets()))
-            follower = trainer.clock_offset.copy()
-            trainer._follow_phase()
-        gap = np.mod(trainer.clock_offset - shifted + 0.5, 1.0) - 0.5
-        assert np.abs(gap).max() < 0.1, trainer.clock_offset
-        assert np.abs(trainer.clock_offset[:4] - np.round(trainer.clock_offset[:4])).max() < 0.1
-        del follower
-    finally:
-        trainer.close()

@@ -148,13 +148,6 @@ class GaitController:
         self._speed_i: np.ndarray | None = None
         self._pitch_i: np.ndarray | None = None
         self._prev_joints: np.ndarray | None = None
-        self.clock_offset: np.ndarray | None = None  # (N,) cycles, see phase_offset
-
-    def phase_offset(self, n: int) -> np.ndarray:
-        """Cycles added to each robot's gait clock (0 unless a caller shifts it: DAgger moves
-        the teacher's clock onto the rhythm the student is walking, see gaitpref.train.dagger)."""
-        offset = self.clock_offset
-        return np.zeros(n) if offset is None or len(offset) != n else offset
 
     def _state(self, n: int, new_episode: np.ndarray) -> None:
         if self._speed_i is None or len(self._speed_i) != n:
@@ -196,7 +189,7 @@ class GaitController:
         # phase of each leg in the commanded gait
         cycle = _CYCLE[gait]
         stance_ratio = _STANCE[gait] - g("duty_drop_at_max_speed") * np.abs(v_cmd) / 0.5
-        phase = np.mod(gait_phase(t, gait, g("lead_s")) + self.phase_offset(n), 1.0)
+        phase = gait_phase(t, gait, g("lead_s"))
         leg_phase = np.mod(phase[:, None] + _OFFSETS[gait], 1.0)  # (N, 4)
         in_stance = leg_phase < stance_ratio[:, None]
         stance_progress = np.clip(leg_phase / stance_ratio[:, None], 0, 1)

@@ -69,7 +69,6 @@ class DaggerSettings:
     # left to drive drifts in phase and the teacher's labels stop agreeing with its history);
     # "robot": a beta share of robots is driven by the teacher for the whole iteration
     mixing: str = "step"
-    follow_phase: bool = True  # the teacher's clock follows the student's rhythm (see gaitpref.train.dagger)
     beta_start: float = 1.0  # chance / share of the teacher driving, decaying linearly
     beta_end: float = 0.0
     beta_decay_iterations: int = 40

@@ -10,14 +10,6 @@ so far (a buffer of the newest `buffer_size`) by mean squared error on u with Ad
 student therefore learns from the states it reaches itself (Ross et al., 2011), including
 the ones it drifts into.
 
-With `follow_phase`, the teacher's gait clock follows the rhythm the robot is actually
-walking: every step each robot's clock offset moves toward the phase shift at which its gait's
-contact pattern best fits the feet's last second (the env's GaitWindow), less the shift the
-teacher's own contacts show on its own clock (measured once at the start). The student has no
-clock, so its rhythm drifts from the teacher's; without this the labels of a drifted robot
-ask for another phase than the one its history shows (measured: the student's trot ran about
-4 % slow, 0.12 cycles a second behind).
-
 The input normalisation is fixed after the first iteration (from its data).
 Run directory as gaitpref.train.runner's: latest.pt, model_<iter>.pt, policy.pt,
 config.json, tb/.
@@ -74,32 +66,6 @@ class DaggerTrainer:
         self.size = 0
         self.head = 0
         self._rng = np.random.default_rng(config.seed + 7)
-        self.clock_offset = np.zeros(self.env.num_envs)
-        self.own_shift = self._teacher_contact_shift() if config.dagger.follow_phase else np.zeros(3)
-
-    @staticmethod
-    def _teacher_contact_shift() -> np.ndarray:
-        """Per gait, the phase shift (cycles) at which the teacher's own contacts best fit the
-        pattern on its own clock: 3 s walking at 0.25 m/s, nominal, the last 2 s scored."""
-        from gaitpref.policies.controller import GaitController
-        from gaitpref.rollout import RolloutSpec, rollout_batch
-        from gaitpref.task.gaits import best_shift
-        from gaitpref.task.omega import GAITS, Omega
-
-        omegas = [Omega.make(0.25, 0.0, g) for g in GAITS]
-        records = rollout_batch(omegas, RolloutSpec(seconds=3.0), policy=GaitController())
-        return np.array([best_shift(r["contacts"][50:], r["time"][50:], g) for r, g in zip(records, GAITS)])
-
-    def _follow_phase(self) -> None:
-        """Move each robot's teacher clock toward the rhythm its feet show (module docstring)."""
-        env = self.env
-        gait = np.argmax(env.omega[:, 2:5], axis=1)
-        rows = np.arange(env.num_envs)
-        target = env.window.best_shift[rows, gait] - self.own_shift[gait]
-        error = np.mod(target - self.clock_offset + 0.5, 1.0) - 0.5
-        settled = env.env.steps >= 50  # a second of contacts in the window
-        self.clock_offset = np.where(settled, np.mod(self.clock_offset + 0.2 * error, 1.0), 0.0)
-        env.teacher().clock_offset = self.clock_offset
 
     def beta(self) -> float:
         d = self.config.dagger
@@ -132,8 +98,6 @@ class DaggerTrainer:
             disagreement += float(np.mean((student - label) ** 2))
             self._store(x, label.astype(np.float32))
             env.step_u(np.where(teacher_driven[:, None], label, student))
-            if self.config.dagger.follow_phase:
-                self._follow_phase()
         return {"beta": driven / steps, "student_mse": disagreement / steps}
 
     def _set_normalisation(self) -> None:

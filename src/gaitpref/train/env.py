@@ -71,7 +71,6 @@ class GaitWindow:
         self.bins = bins
         self.weights = np.zeros((len(GAITS), n, bins))
         self.sums = np.zeros((len(GAITS), n, bins, 4))
-        self.best_shift = np.zeros((n, len(GAITS)))  # cycles: where each pattern fits best
         shift = (np.arange(bins)[:, None] + np.arange(bins)[None, :]) % bins  # [b, s] -> bin b + s
         self._pattern_count = []  # (B, S): |D_(b+s)|
         self._pattern = []  # (B * 4, S): D_(b+s)[leg]
@@ -98,7 +97,6 @@ class GaitWindow:
             mismatch = (self.weights[g] @ self._pattern_count[g] + self.sums[g].sum(axis=(1, 2))[:, None]
                         - 2.0 * self.sums[g].reshape(n, -1) @ self._pattern[g]) / (4.0 * np.maximum(total, 1e-9))[:, None]
             out[:, g] = 1.0 - mismatch.min(axis=1)
-            self.best_shift[:, g] = PHASE_SHIFTS[mismatch.argmin(axis=1)]
         return out
 
 
@@ -204,17 +202,13 @@ class PupperTrainEnv(_RslVecEnv):
                           batch_size=[self.num_envs])
 
     # teacher ----------------------------------------------------------------------------------
-    def teacher(self):
-        """The gait controller that teaches the student (DAgger)."""
+    def teacher_targets(self) -> np.ndarray:
+        """The gait controller's joint targets for the current state and omega."""
         if self._teacher is None:
             from gaitpref.policies.controller import GaitController
 
             self._teacher = GaitController()
-        return self._teacher
-
-    def teacher_targets(self) -> np.ndarray:
-        """The gait controller's joint targets for the current state and omega."""
-        return self.teacher().act(self._obs, self.omega)
+        return self._teacher.act(self._obs, self.omega)
 
     @staticmethod
     def targets_to_u(targets: np.ndarray, limit: float = 0.98) -> np.ndarray:
