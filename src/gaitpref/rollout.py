@@ -96,12 +96,16 @@ def summarize(record: dict[str, np.ndarray], omega: Omega | None = None) -> dict
 
 
 def mean_yaw_rate(base_quat: np.ndarray, time_s: np.ndarray) -> float:
-    """Net heading change over the time it took (rad/s, + = turning left): the drift of a
-    robot told to go straight. The gait's own step-to-step yaw wobble averages out."""
+    """The heading's drift (rad/s, + = turning left) of a robot told to go straight: the
+    least-squares slope of the unwrapped heading over time. Not the net change between the
+    first and last sample: the heading wobbles about its trend (0.03 rad rms in a fast trot,
+    0.06-0.1 in a fast pace), so the two ends alone moved an 8 s figure by up to 0.03 rad/s
+    depending on where in its swing each fell (measured, pace at 0.5 m/s)."""
     if len(time_s) < 2:
         return 0.0
     heading = np.unwrap(kin.heading(base_quat))
-    return float((heading[-1] - heading[0]) / (time_s[-1] - time_s[0]))
+    t = time_s - time_s.mean()
+    return float(np.dot(t, heading - heading.mean()) / max(np.dot(t, t), 1e-12))
 
 
 def write_rollout(record: dict[str, np.ndarray], out_dir: Path, video: bool = True,

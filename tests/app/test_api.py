@@ -52,7 +52,9 @@ def test_page_static_files_and_model(client):
     for g in model["geoms"]:
         assert set(g) >= {"type", "size", "rgba", "body", "pos", "quat"}
         assert 0 <= g["body"] < len(model["bodies"])
-    assert model["bodies"][0] == "base"
+    from gaitpref.robot.model import BASE_BODY
+
+    assert model["bodies"][0] == BASE_BODY  # the viewer follows the first body
 
 
 def test_whole_loop(client):

@@ -150,11 +150,16 @@ def test_study_is_blinded_and_a_done_trial_is_closed(server, client):
 
     # no final behaviour can be matched to a set or a method by its rollout hash
     row, results = _trial_row(server, tid)
-    hashes = [h for hs in results.values() for h in hs] + [row["l2r_rollout"], row["l2rf_rollout"]]
-    assert len(hashes) == 4
+    hashes = [h for hs in results.values() for h in hs] + [row["l2rf_rollout"]]
+    assert len(hashes) == 3
     for text in seen:
         assert not [h for h in hashes if h in text]
         assert not [w for w in BLINDING_WORDS if w in text]
+    # L2R is the prior's best guess, which the offline prior puts first among its candidates: with
+    # the gait controller (batch-independent) its rollout is that candidate's, so its hash is in
+    # the set's own URL. Nothing after the sets may carry it: not a ranking, the feedback or a final
+    for text in seen[1:]:
+        assert row["l2r_rollout"] not in text
     # each blinded label plays its method's rollout
     method_rollout = {"LGPL": results[row["lgpl_session"]][-1], "PL": results[row["pl_session"]][-1],
                       "L2R": row["l2r_rollout"], "L2RF": row["l2rf_rollout"]}

@@ -67,7 +67,11 @@ def _tasks(tmp: Path) -> dict[str, Path]:
     (tmp / "latin1.toml").write_bytes(
         '[[task]]\nname = "caf\xe9"\ndescription = "a dog"\nomega = [0, 0, 1, 0, 0]\n'.encode("latin-1"))
     (tmp / "a_file").write_text("keep me\n")
-    return {"tasks_dir": tmp / "tasks_dir", "latin1": tmp / "latin1.toml", "file": tmp / "a_file"}
+    from gaitpref.policies.pupper import PupperNet, save_pupper_checkpoint
+
+    save_pupper_checkpoint(tmp / "policy.pt", PupperNet(hidden=(8,)), {"train_steps": 0})  # an untrained net
+    return {"tasks_dir": tmp / "tasks_dir", "latin1": tmp / "latin1.toml", "file": tmp / "a_file",
+            "ckpt": tmp / "policy.pt"}
 
 
 LEARN = ["learn", "--rollouts"]
@@ -130,12 +134,14 @@ CASES = [
      "--out {file} exists and is not a folder", []),
     ("study-out-unwritable", ["study", "--n", "4", "--seeds", "1", "--out", UNWRITABLE],
      f"--out {UNWRITABLE} cannot be written", []),
-    ("export-out-unwritable", ["export", "learned", "--format", "onnx", "--out",
-                               UNWRITABLE + "/p.onnx"], "cannot be written", []),
-    ("export-out-dir", ["export", "learned", "--format", "rtneural", "--out", "{tasks_dir}"],
-     "--out {tasks_dir} is a folder", []),
-    ("export-out-under-file", ["export", "learned", "--format", "rtneural", "--out",
-                               "{file}/p.json"], "cannot be written", []),
+    ("export-out-unwritable", ["export", "{ckpt}", "--format", "pupper", "--out",
+                               UNWRITABLE + "/policies"], "cannot be written", []),
+    ("export-out-file", ["export", "{ckpt}", "--format", "pupper", "--out", "{file}"],
+     "--out {file} exists and is not a folder", []),
+    ("export-out-under-file", ["export", "{ckpt}", "--format", "pupper", "--out",
+                               "{file}/policies"], "cannot be written", []),
+    ("export-no-checkpoint", ["export", "{tmp}/none.pt", "--format", "pupper", "--out", "{tmp}/e"],
+     "none.pt", ["e"]),
     ("candidates-not-utf8", ["candidates", "a dog \udcff", "--backend", "random"],
      "the description is not valid UTF-8 text", []),
 ]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gaitpref.cli.checks import prepare_output_file
+from gaitpref.cli.checks import prepare_output_dir
 from gaitpref.errors import ConfigError
 
 TOLERANCE = 1e-5
@@ -20,13 +20,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    prepare_output_file(args.out, "--out")
     checkpoint = args.checkpoint
     if checkpoint == "learned":
         from gaitpref.policies.pupper import default_checkpoint_path
 
         checkpoint = default_checkpoint_path()
+    from gaitpref.policies.pupper import load_pupper_checkpoint
     from gaitpref.train.export import export
+
+    load_pupper_checkpoint(checkpoint)  # its own clear error, before any folder is made
+    prepare_output_dir(args.out, "--out")
 
     result = export(checkpoint, args.format, args.out)
     for gait, path in result.files.items():

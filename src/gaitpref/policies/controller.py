@@ -35,25 +35,25 @@ _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 class ControllerConfig:
     # every numeric field but ramp_s takes a float (every gait) or a (trot, pace, bound)
     # tuple, see _per_gait: the gaits load the legs differently
-    height: float | tuple[float, float, float] = (0.122, 0.131, 0.125)  # nominal foot depth below the hips
-    crouch_at_max_pitch: float | tuple[float, float, float] = (0.0246, 0.02, 0.02)  # lower the body a little at pitch = +0.3 (nose up)
+    height: float | tuple[float, float, float] = (0.125, 0.122, 0.119)  # nominal foot depth below the hips
+    crouch_at_max_pitch: float | tuple[float, float, float] = (0.0244, 0.02, 0.02)  # lower the body a little at pitch = +0.3 (nose up)
     # and at pitch = -0.3 (nose down): lower hips reach further forward within the hip stop,
     # which the front feet need when nose-down. Trot at -0.5 m/s / -0.3 rad: -0.16 -> -0.41
     # m/s with 0.045 (the same crouch nose-up cost agreement: 0.54 at -0.5 / +0.3)
-    crouch_at_max_nose_down: float | tuple[float, float, float] = (0.0244, 0.02, 0.02)
-    lift: float | tuple[float, float, float] = (0.0289, 0.0422, 0.03)  # swing height per gait
+    crouch_at_max_nose_down: float | tuple[float, float, float] = (0.0344, 0.02, 0.02)
+    lift: float | tuple[float, float, float] = (0.0237, 0.0412, 0.0292)  # swing height per gait
     # fraction of the swing by which the foot's height profile ends early (see act). Trot:
     # misses 8 -> 6 on seeds 0 and 1 (the v = -0.25 row passes); pace and bound: no clear gain
-    touchdown_early: float | tuple[float, float, float] = (0.235, 0.0, 0.0)
+    touchdown_early: float | tuple[float, float, float] = (0.169, 0.0, 0.0)
     # m of stroke shift per m/s of command (see act). Trot: misses 6 -> 4 / 3 on seeds 0 / 1,
     # +-0.5 m/s now reached except backward nose-down
-    stroke_shift_per_speed: float | tuple[float, float, float] = (0.0457, 0.0, 0.0)
+    stroke_shift_per_speed: float | tuple[float, float, float] = (0.0479, 0.0, 0.0)
     ramp_s: float = 0.5  # ramp speed, pitch and lift in over this long after a reset
     speed_integral_gain: float = 3.0
     # m/s the integral may add to the stride. Trot: a longer commanded stride than the soft
     # servos can follow made it slower (limit 0.35: 7 misses), so its speed error is closed
     # with ground force instead (speed_force_gain); misses 4 -> 1 on seed 0, 3 -> 1 on seed 1
-    speed_integral_limit: float | tuple[float, float, float] = (0.1, 0.436, 0.15)
+    speed_integral_limit: float | tuple[float, float, float] = (0.118, 0.439, 0.14)
     speed_feedback: float = 0.15  # foot placement per m/s of speed error
     lateral_feedback: float = 0.12  # foot placement per m/s of sideways drift
     pitch_feedback: float = 0.15  # leg length per rad of pitch error
@@ -61,12 +61,12 @@ class ControllerConfig:
     # the air (falls 2 -> 1 on seed 0, 1 -> 0 on seed 1); not needed by trot. Pace rocks fore-aft
     # too at speed (the front and rear foot of a side touched down steps apart): a little
     # damping (with the roll-rate damping below) took pace misses 17 -> 0 over seeds 0-3
-    pitch_rate_feedback: float | tuple[float, float, float] = (0.00194, 0.00225, 0.005)
+    pitch_rate_feedback: float | tuple[float, float, float] = (0.00179, 0.00252, 0.00514)
     pitch_integral_gain: float = 0.6
     # leg length per rad of roll. Not for pace: its body rocks onto each supporting pair by
     # design, and fighting that cost speed and rhythm (backward 0.34 -> 0.49 m/s, agreement
     # 0.65 -> 0.93 at -0.5 m/s / -0.3 rad with 0)
-    roll_feedback: float | tuple[float, float, float] = (0.15, 0.0, 0.15)
+    roll_feedback: float | tuple[float, float, float] = (0.11, 0.0, 0.164)
     # leg length per rad/s of roll rate (left legs shorten while the left side rises): damps
     # the pace's cycle-to-cycle sideways rocking onto the supporting pair, which spread the
     # touchdowns over several steps at +-0.5 m/s. Sensitive: 0.003-0.004 added falls
@@ -75,9 +75,9 @@ class ControllerConfig:
     # from the heading error, clipped, turns the stance feet's stroke about the body centre
     # (each stance foot sweeps with -(v + w x r)) and adds a yaw torque through the stance
     # feet's tangential ground forces (N m per rad/s of turn-rate error)
-    heading_gain: float | tuple[float, float, float] = (2.0, 2.01, 2.0)  # rad/s of turn command per rad of heading error
-    max_turn_rate: float = 0.5  # rad/s
-    yaw_torque_gain: float | tuple[float, float, float] = (0.5, 0.347, 0.5)
+    heading_gain: float | tuple[float, float, float] = (4.0, 4.0, 2.0)  # rad/s of turn command per rad of heading error
+    max_turn_rate: float | tuple[float, float, float] = (1.0, 1.0, 0.5)  # rad/s
+    yaw_torque_gain: float | tuple[float, float, float] = (0.393, 0.6, 0.5)
     load_compensation: float = 1.5
     stance_width: float = 0.0
     # fraction of the body pitch the feet are kept gravity-vertical for: the hips' forward
@@ -89,36 +89,36 @@ class ControllerConfig:
     # body was carried at about half the commanded speed
     # Bound: 18 with the rear push (the +0.25 m/s row was slow): misses 5 -> 2 over seeds 0-3
     # (17 and 20 each gave 6-7 and a fall: sensitive)
-    drive_force: float | tuple[float, float, float] = (10.7, 9.12, 18.0)  # N per m/s, forward
+    drive_force: float | tuple[float, float, float] = (8.06, 9.31, 14.7)  # N per m/s, forward
     # added to drive_force when walking forward nose-down, in full at pitch -0.3 rad (scaled by
     # the commanded nose-down pitch): the front feet lack forward reach then (hip stop). Bound
     # 16 (8 at its -0.15 rad): +0.25 m/s / -0.15 rad speed +0.104 -> +0.175 on seed 0, misses
     # 2 -> 0 over seeds 0-3, 7 -> 5 over seeds 4-7 (falls unchanged). Sensitive: 8, 12 and 14
     # each left a miss on seeds 0-3 (4, 18 and 20 did not)
-    drive_force_nose_down: float | tuple[float, float, float] = (0.0, 0.0, 16.0)
+    drive_force_nose_down: float | tuple[float, float, float] = (0.0, 0.0, 15.1)
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
-    drive_force_backward: float | tuple[float, float, float] = (19.5, 10.6, 10.0)
+    drive_force_backward: float | tuple[float, float, float] = (25.8, 9.99, 9.81)
     # N per m/s of speed error. Bound: 40 (and a 15 N per m/s forward drive) took its misses
     # 17 -> 13 over seeds 0-3 (the +0.25 m/s row gets closer to its speed), no falls
-    speed_force_gain: float | tuple[float, float, float] = (50.6, 20.1, 40.0)
+    speed_force_gain: float | tuple[float, float, float] = (44.0, 18.3, 45.9)
     # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
     # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
-    sway: float | tuple[float, float, float] = (0.0, 0.489, 0.6)
-    sway_lead: float | tuple[float, float, float] = (0.25, 0.372, 0.25)  # cycles of anticipation: the body needs time to get there
+    sway: float | tuple[float, float, float] = (0.0, 0.494, 0.561)
+    sway_lead: float | tuple[float, float, float] = (0.25, 0.369, 0.25)  # cycles of anticipation: the body needs time to get there
     # the lagging swing foot lands short: pull its target forward mid-swing
-    swing_overshoot: float | tuple[float, float, float] = (0.698, 0.435, 0.5)
+    swing_overshoot: float | tuple[float, float, float] = (0.681, 0.421, 0.511)
     # the same when walking backward: the knees point back, so the backward swing is not the
     # forward one mirrored. Pace at -0.25 m/s: agreement 0.64-0.86 -> 0.84-0.92 with 0
-    swing_overshoot_backward: float | tuple[float, float, float] = (0.698, -0.0181, 0.5)
+    swing_overshoot_backward: float | tuple[float, float, float] = (0.617, 0.00896, 0.53)
     # shorter stances at speed leave the soft servos more time to swing the leg through;
     # the contact pattern shifts a little (agreement costs about the same fraction). Not for
     # pace: there the shorter stance cut its speed (0.25 -> 0.13 m/s) rather than helping
-    duty_drop_at_max_speed: float | tuple[float, float, float] = (0.0548, 0.0, 0.1)
+    duty_drop_at_max_speed: float | tuple[float, float, float] = (0.0382, -0.00183, 0.101)
     # fraction of the kd/kp damping lag fed forward (see act). Pace: speed short 0.19 -> 0.06
     # (seed 1) and no falls; bound: no falls on seeds 0 and 1; trot: no clear gain
-    velocity_feedforward: float | tuple[float, float, float] = (-0.00546, 0.348, 0.35)
+    velocity_feedforward: float | tuple[float, float, float] = (-0.00546, 0.305, 0.362)
     lead_s: float = 0.04  # targets lead the clock: the kd = 0.25 servos lag by about kd/kp
     # bound: a pitch oscillation at the gait cycle (rad amplitude) added to the pitch target,
     # nose-up peak at gait phase pitch_wave_peak (mid front swing: the front pair lifts from
@@ -126,12 +126,12 @@ class ControllerConfig:
     # pitch-rate damping then acts on the rate relative to this wave (damping the absolute
     # rate: misses 2 -> 9 over seeds 0-3). 0.03 with the rear push below: misses 13 -> 2 over
     # seeds 0-3; peaks 0.65-0.7 or amplitudes >= 0.045 added falls
-    pitch_wave: float | tuple[float, float, float] = (0.0, 0.0, 0.03)
+    pitch_wave: float | tuple[float, float, float] = (0.0, 0.0, 0.031)
     pitch_wave_peak: float = 0.75
     # fraction of the forward push (drive + speed force) carried by the rear stance feet alone
     # while any is down. Bound: the front pair's push pitches the nose down onto it; pushing
     # from the rear pair alone (with the wave) took misses 9 -> 5 over seeds 0-3
-    rear_push: float | tuple[float, float, float] = (0.0, 0.0, 1.0)
+    rear_push: float | tuple[float, float, float] = (0.0, 0.0, 1.06)
 
 
 def _per_gait(value, gait: np.ndarray) -> np.ndarray:
