@@ -136,11 +136,17 @@ def test_mismatched_inputs(small_records):
         learn(small_records[:2], parse_ranking("0,1", 2), LearnConfig(segments=SegmentSpec(k=150)))
 
 
-def test_different_lengths_are_truncated_to_the_shortest(small_records):
+def test_a_rollout_that_ended_early_is_compared_as_lying_still(small_records):
+    """A record ends at a fall: the comparison runs over the longest, the shorter one's features
+    carried on as a robot lying still (RewardFeatures.padded), so falling early is not hidden by
+    cutting the others to its length."""
     short = {k: (v[:120] if hasattr(v, "__len__") and np.ndim(v) >= 1 and len(v) == 150 else v)
              for k, v in small_records[1].items()}
+    feats, _, length = features_from_records([small_records[0], short])
+    assert length == 150 and feats.forward_velocity.shape[-1] == 150
+    assert bool((feats.forward_velocity[1, 120:] == 0).all()) and bool((feats.gait_agreement[1, 120:] == 0).all())
     result = learn([small_records[0], short], parse_ranking("0,1", 2))
-    assert result.length == 120
+    assert result.length == 150
 
 
 @pytest.mark.parametrize("kwargs", [dict(temperature=0), dict(prior_weight=-1),
