@@ -23,8 +23,8 @@ def test_bad_checkpoint_path_subprocess(tmp_path):
 
 
 @pytest.mark.parametrize("argv,fragment", [
-    (["export", "{tmp}/missing.pt", "--format", "onnx", "--out", "{tmp}/x.onnx"], "does not exist"),
-    (["export", "{tmp}/junk.pt", "--format", "rtneural", "--out", "{tmp}/x.json"], "not readable"),
+    (["export", "{tmp}/missing.pt", "--format", "pupper", "--out", "{tmp}/x"], "does not exist"),
+    (["export", "{tmp}/junk.pt", "--out", "{tmp}/x"], "not readable"),
     (["train", "--resume", "{tmp}/missing"], "does not exist"),
     (["train", "--config", "{tmp}/missing.toml"], "does not exist"),
     (["train", "--steps", "0"], "--steps must be"),
@@ -36,10 +36,10 @@ def test_cli_errors_are_one_line(capsys, tmp_path, argv, fragment):
 
 
 def test_export_cli(capsys, trained_checkpoint, tmp_path):
-    assert main(["export", str(trained_checkpoint / "policy.pt"), "--format", "rtneural",
-                 "--out", str(tmp_path / "p.json")]) == 0
+    assert main(["export", str(trained_checkpoint / "policy.pt"), "--format", "pupper",
+                 "--out", str(tmp_path / "out")]) == 0
     assert "max abs diff" in capsys.readouterr().out
-    assert (tmp_path / "p.json").is_file()
+    assert (tmp_path / "out" / "policy_trot.json").is_file()
 
 
 def test_eval_policy_cli_small(capsys, trained_checkpoint):
@@ -56,25 +56,27 @@ def test_sigterm_stops_training_with_a_resumable_checkpoint(tmp_path):
     import signal
     import time
 
-    from gaitpref.policies.learned import load_checkpoint
+    from gaitpref.policies.pupper import load_pupper_checkpoint as load_checkpoint
 
     config = tmp_path / "tiny.toml"
-    config.write_text("total_steps = 100000000\nnum_envs = 8\nsave_interval = 1000\n"
-                      "[ppo]\nnum_steps_per_env = 8\nnum_learning_epochs = 1\nnum_mini_batches = 2\n"
-                      "[policy]\nactor_hidden = [16]\ncritic_hidden = [16]\n")
+    config.write_text("total_steps = 100000000\nnum_envs = 8\nsave_interval = 3\n"
+                      "[dagger]\nsteps_per_iteration = 8\nbuffer_size = 1024\nbatch_size = 64\n"
+                      "[policy]\nhidden = [16]\ncritic_hidden = [16]\n")
     run = tmp_path / "run"
     proc = subprocess.Popen(CLI + ["train", "--config", str(config), "--out", str(run), "--no-progress"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 90
-    while not (run / "tb").is_dir() and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-    time.sleep(3.0)  # some iterations, none of them a periodic checkpoint (save_interval 1000)
+    # the first periodic checkpoint (iteration 3) shows the run is under way, on a loaded machine too
+    deadline = time.monotonic() + 120
+    while not (run / "model_00003.pt").is_file() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    assert (run / "model_00003.pt").is_file(), "training made no progress"
+    assert not (run / "policy.pt").exists()  # written only on the way out
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
     steps = load_checkpoint(run / "latest.pt")["train"]["steps"]
-    assert steps > 0 and (run / "policy.pt").is_file()
+    assert steps >= 3 * 64 and (run / "policy.pt").is_file()
     more = subprocess.run(CLI + ["train", "--resume", str(run), "--steps", str(steps + 64), "--no-progress"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=600)
     assert more.returncode == 0, more.stderr
     assert load_checkpoint(run / "latest.pt")["train"]["steps"] >= steps + 64
