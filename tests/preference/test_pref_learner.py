@@ -256,4 +256,4 @@ def test_the_evidence_weighs_how_consistent_the_person_was(small_records):
     assert np.argmax(sharp.temperature_probabilities) < np.argmax(soft.temperature_probabilities) \
         or sharp.temperature_probabilities[0] > soft.temperature_probabilities[0]
     one = learn(small_records, consistent, LearnConfig(temperatures=(0.3,)))
-    assert one.temperature_probabilities == (1.0,)
+    assert one.temperature_probabilities == pytest.approx((1.0,))
