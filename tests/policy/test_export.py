@@ -1,6 +1,6 @@
 """`gaitpref export --format pupper`: a PupperNet checkpoint becomes one policy JSON per gait
 that passes the robot loader's checks and runs, in the harness's numpy forward pass, exactly
-PyTorch's net for that gait (normalisation and gait one-hot folded into the first layer)."""
+PyTorch's net for that gait (a normalising linear layer first, the gait one-hot folded into the next)."""
 
 import json
 
@@ -65,13 +65,16 @@ def test_fold_is_the_formula(net_checkpoint):
     w, b = lin.weight.detach().double().numpy(), lin.bias.detach().double().numpy()
     mean, scale = net.obs_mean.double().numpy(), net.obs_std.double().numpy() + net.eps
     d = 144
-    layer = folded_layers(net, "pace")[0]
-    kernel, bias = (np.array(v) for v in layer["weights"])
-    assert kernel.shape == (144, 32)  # [in][out]
-    np.testing.assert_allclose(kernel, (w[:, :d] / scale[:d]).T, rtol=1e-6)
+    normalise, first = folded_layers(net, "pace")[:2]
+    kernel, bias = (np.array(v) for v in normalise["weights"])
+    assert normalise["activation"] == "" and kernel.shape == (144, 144)  # linear, [in][out]
+    np.testing.assert_allclose(kernel, np.diag(1 / scale[:d]), rtol=1e-6)
+    np.testing.assert_allclose(bias, -mean[:d] / scale[:d], rtol=1e-6)
+    kernel, bias = (np.array(v) for v in first["weights"])
+    assert kernel.shape == (144, 32)
+    np.testing.assert_allclose(kernel, w[:, :d].T, rtol=1e-6)
     c = np.array([0.0, 1.0, 0.0])
-    np.testing.assert_allclose(bias, b - (w[:, :d] / scale[:d]) @ mean[:d] + w[:, d:] @ ((c - mean[d:]) / scale[d:]),
-                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(bias, b + w[:, d:] @ ((c - mean[d:]) / scale[d:]), rtol=1e-5, atol=1e-5)
 
 
 def test_exported_json_holds_the_robot_figures(net_checkpoint, tmp_path):
@@ -84,8 +87,8 @@ def test_exported_json_holds_the_robot_figures(net_checkpoint, tmp_path):
     np.testing.assert_allclose(doc["default_joint_pos"], robot.DEFAULT_POSE)
     np.testing.assert_allclose(doc["joint_lower_limits"], lower)
     np.testing.assert_allclose(doc["joint_upper_limits"], upper)
-    assert [layer["activation"] for layer in doc["layers"]] == ["elu", "elu", "tanh"]
-    assert [layer["shape"] for layer in doc["layers"]] == [[None, 32], [None, 24], [None, 12]]
+    assert [layer["activation"] for layer in doc["layers"]] == ["", "elu", "elu", "tanh"]
+    assert [layer["shape"] for layer in doc["layers"]] == [[None, 144], [None, 32], [None, 24], [None, 12]]
     assert doc["gaitpref"]["gait"] == "trot" and doc["gaitpref"]["train_steps"] == 1234
     assert "NaN" not in result.files["trot"].read_text()
 
@@ -150,3 +153,15 @@ def test_eval_policy_on_exported_json_in_the_harness(capsys, net_checkpoint, tmp
                               "yaw", "fall_rate"]
     assert any(line.split()[:4] == ["nominal", "grid", "trot", "30"] for line in out)  # 15 omegas x 2 seeds
     assert out[-1].startswith("vel_err=") and " yaw=" in out[-1] and "fall_rate=" in out[-1]
+
+
+def test_a_trained_net_exports_within_1e5_of_pytorch(tmp_path):
+    """The committed DAgger student (training/dagger2): its inputs' means are large against
+    their spreads, where folding the normalisation into the first layer ran 1.7e-5 off PyTorch
+    in the robot's float32; its own linear layer keeps the exported forward within 1e-5."""
+    from pathlib import Path
+
+    checkpoint = Path(__file__).resolve().parents[2] / "training" / "dagger2" / "latest.pt"
+    result = export_pupper(checkpoint, tmp_path / "out")
+    assert set(result.max_diff) == {"trot", "pace", "bound"}
+    assert max(result.max_diff.values()) < 5e-6, result.max_diff

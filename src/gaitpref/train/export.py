@@ -5,18 +5,23 @@ never reads ONNX, and there is no ONNX export any more: nothing in the project o
 robot consumes one.
 
 PupperNet maps x = [o (36 H frame history), c (3 gait one-hot)] through normalisation
-z = (x - mu) / (sigma + eps), dense layers and a final tanh. For gait g the one-hot is the
-constant c_g, so the first layer W0 z + b0 folds exactly into a layer on the raw observation:
+z = (x - mu) / (sigma + eps), dense layers and a final tanh. The robot's JSON has no
+normalisation keys, so it becomes layers (pupper-v3.md section 5):
 
-    W0' = W0[:, :36H] / (sigma_o + eps)                      (column j divided by its scale)
-    b0' = b0 - W0' mu_o + W0[:, 36H:] (c_g - mu_c) / (sigma_c + eps)
+    layer N (linear, 36 H -> 36 H):  W_N = diag(1 / (sigma_o + eps)),  b_N = -mu_o / (sigma_o + eps)
+    layer 0 on z_o, the gait folded: W0' = W0[:, :36H],  b0' = b0 + W0[:, 36H:] (c_g - mu_c) / (sigma_c + eps)
 
-which is the network the robot runs for that gait: 36 H inputs, the kernel written as
-[in][out] (W0'^T; RTNeural's y = x W + b), hidden activation as the net's, tanh on the last
-layer. Folding is done in float64 and written as float32 values. Beside the layers each JSON
-holds the robot figures the controller reads (scalar kp 5.0, kd 0.25, action_scale 0.75,
-default_joint_pos, joint_lower_limits / joint_upper_limits = the model's ranges,
-observation_history H, use_imu true) and, under "gaitpref", metadata the robot ignores.
+then the net's other layers; the kernels written as [in][out] (RTNeural's y = x W + b), the
+hidden activation as the net's, tanh on the last layer. The robot's own export folds the
+normalisation into layer 0 instead (W0 / sigma, b0 - W0 mu / sigma); in float32, as the robot
+computes, that first layer then sums terms of size |mu / sigma| |W0| that cancel, and a trained
+net (the DAgger student) ran 1.2-1.7e-5 from PyTorch that way against 1e-5 asked; with its own
+normalising layer the float32 forward stays within a few 1e-6 (the diagonal layer costs 36 H
+squared multiply-adds, nothing at 52 Hz). Computed in float64, written as float32 values.
+Beside the layers each JSON holds the robot figures the controller reads (scalar kp 5.0, kd
+0.25, action_scale 0.75, default_joint_pos, joint_lower_limits / joint_upper_limits = the
+model's ranges, observation_history H, use_imu true) and, under "gaitpref", metadata the robot
+ignores.
 
 Every JSON is then loaded back by gaitpref.deploy.policy_json (the robot loader's checks)
 and its float32 forward pass compared with PyTorch's net on that gait.
@@ -45,24 +50,27 @@ ROBOT_COMMIT = "Nate711/pupperv3-monorepo @ 11b6d52"
 
 
 def folded_layers(net: PupperNet, gait: str) -> list[dict]:
-    """The RTNeural dense layers of `net` for `gait` (see the module docstring)."""
+    """The RTNeural dense layers of `net` for `gait`: the normalising layer first, then the
+    net's layers with the gait's one-hot folded into the first one's bias (module docstring)."""
     linears = net.linear_layers()
     d = FRAME * net.history
     mean = net.obs_mean.detach().double().numpy()
     scale = net.obs_std.detach().double().numpy() + net.eps
     one_hot = np.eye(GAIT_INPUTS)[GAITS.index(gait)]
-    layers = []
+
+    def dense(kernel_in_out: np.ndarray, bias: np.ndarray, activation: str) -> dict:
+        return {"type": "dense", "activation": activation, "shape": [None, int(kernel_in_out.shape[1])],
+                "weights": [kernel_in_out.astype(np.float32).tolist(), bias.astype(np.float32).tolist()]}
+
+    layers = [dense(np.diag(1.0 / scale[:d]), -mean[:d] / scale[:d], "")]
     for i, lin in enumerate(linears):
         w = lin.weight.detach().double().numpy()  # (out, in), PyTorch's layout
         b = lin.bias.detach().double().numpy()
         if i == 0:
-            w_obs = w[:, :d] / scale[None, :d]
-            b = b - w_obs @ mean[:d] + w[:, d:] @ ((one_hot - mean[d:]) / scale[d:])
-            w = w_obs
+            b = b + w[:, d:] @ ((one_hot - mean[d:]) / scale[d:])
+            w = w[:, :d]
         last = i == len(linears) - 1
-        layers.append({"type": "dense", "activation": "tanh" if last else net.activation,
-                       "shape": [None, int(w.shape[0])],
-                       "weights": [w.T.astype(np.float32).tolist(), b.astype(np.float32).tolist()]})
+        layers.append(dense(w.T, b, "tanh" if last else net.activation))
     return layers
 
 
@@ -89,7 +97,7 @@ def policy_json(net: PupperNet, gait: str, meta: dict | None = None, source: str
 
 
 def check_inputs(net: PupperNet, n: int = 256, seed: int = 0) -> np.ndarray:
-    """Observations spread around the net's normalisation (so folding it is really tested)."""
+    """Observations spread around the net's normalisation (so its layer and the fold are really tested)."""
     rng = np.random.default_rng(seed)
     d = FRAME * net.history
     mean, std = net.obs_mean.numpy()[:d], net.obs_std.numpy()[:d]
