@@ -26,11 +26,12 @@ import torch
 
 from gaitpref.errors import ConfigError
 from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint, save_pupper_checkpoint
+from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
 
 
-class DaggerTrainer:
+class DaggerTrainer(RunCheckpoints):
     def __init__(self, config: TrainConfig, out_dir: Path, resume: Path | None = None,
                  progress: bool = True, command: str = ""):
         self.config = config.validate()
@@ -171,15 +172,12 @@ class DaggerTrainer:
                                     f"student_mse {figures['student_mse']:.4f} vel_err {figures['vel_err']:.3f} "
                                     f"gait {figures['gait_match']:.2f} falls/ep {figures['falls_per_episode']:.2f}",
                                     refresh=False)
-                if self.iteration % cfg.save_interval == 0:
-                    self.save(self.out_dir / f"model_{self.iteration:05d}.pt")
-                    self.save(self.out_dir / "latest.pt")
+                self.save_if_due()
                 if max_seconds is not None and time.perf_counter() - start > max_seconds:
                     break
         finally:
             bar.close()
-            self.save(self.out_dir / "latest.pt")
-            self.save(self.out_dir / "policy.pt", with_state=False)
+            self.save_final()
             writer.close()
         return figures
 

@@ -30,6 +30,7 @@ import torch
 
 from gaitpref.errors import ConfigError
 from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint, save_pupper_checkpoint
+from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
 
@@ -57,7 +58,7 @@ def rsl_config(cfg: TrainConfig) -> dict:
     }
 
 
-class Trainer:
+class Trainer(RunCheckpoints):
     def __init__(self, config: TrainConfig, out_dir: Path, resume: Path | None = None,
                  progress: bool = True, command: str = ""):
         from rsl_rl.algorithms import PPO
@@ -190,16 +191,13 @@ class Trainer:
                 bar.set_postfix_str(f"rew {figures['reward_per_step']:+.2f} vel_err {figures['vel_err']:.3f} "
                                     f"pitch_err {figures['pitch_err']:.3f} gait {figures['gait_match']:.2f} "
                                     f"falls/ep {figures['falls_per_episode']:.2f}", refresh=False)
-                if self.iteration % cfg.save_interval == 0:
-                    self.save(self.out_dir / f"model_{self.iteration:05d}.pt")
-                    self.save(self.out_dir / "latest.pt")
+                self.save_if_due()
                 if max_seconds is not None and time.perf_counter() - start_wall > max_seconds:
                     break
         finally:
             self._actor_trainable(True)
             bar.close()
-            self.save(self.out_dir / "latest.pt")
-            self.save(self.out_dir / "policy.pt", with_state=False)
+            self.save_final()
             self.writer.close()
         return figures
 
