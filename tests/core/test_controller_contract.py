@@ -19,10 +19,12 @@ KNOWN_GAPS: dict = {}
 @functools.lru_cache(maxsize=None)
 def grid_results(gait: str, policy: str = "controller") -> dict[tuple[float, float], dict]:
     omegas = grid_omegas(gait)
-    per_seed = [[summarize(r, o) for o, r in zip(omegas, rollout_batch(omegas, RolloutSpec(seconds=10.0, seed=seed,
-                                                                                            policy=policy)))]
-                for seed in CONTRACT_SEEDS]
-    return {(o.velocity, o.pitch): seed_statistic([runs[i] for runs in per_seed]) for i, o in enumerate(omegas)}
+    runs: dict[tuple[float, float], list[dict]] = {(o.velocity, o.pitch): [] for o in omegas}
+    for seed in CONTRACT_SEEDS:
+        records = rollout_batch(omegas, RolloutSpec(seconds=10.0, seed=seed, policy=policy))
+        for omega, record in zip(omegas, records):
+            runs[(omega.velocity, omega.pitch)].append(summarize(record, omega))
+    return {cell: seed_statistic(summaries) for cell, summaries in runs.items()}
 
 
 def _cells():

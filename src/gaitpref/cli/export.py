@@ -28,10 +28,9 @@ def run(args: argparse.Namespace) -> int:
     from gaitpref.policies.pupper import load_pupper_checkpoint
     from gaitpref.train.export import export
 
-    load_pupper_checkpoint(checkpoint)  # its own clear error, before any folder is made
+    payload = load_pupper_checkpoint(checkpoint)  # its own clear error, before any folder is made
     prepare_output_dir(args.out, "--out")
-
-    result = export(checkpoint, args.format, args.out)
+    result = export(checkpoint, args.format, args.out, payload=payload)
     for gait, path in result.files.items():
         print(f"wrote {path} ({gait}); passes the robot loader's checks; max abs diff vs PyTorch "
               f"(harness forward) = {result.max_diff[gait]:.2e}")

@@ -121,8 +121,10 @@ class ExportResult:
     max_diff: dict[str, float]  # gait -> harness vs PyTorch
 
 
-def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS) -> ExportResult:
-    payload = load_pupper_checkpoint(checkpoint)
+def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS, payload: dict | None = None) -> ExportResult:
+    """`payload`: the checkpoint already loaded from `checkpoint` (so a caller that checked it
+    first does not read it twice)."""
+    payload = payload if payload is not None else load_pupper_checkpoint(checkpoint)
     net = net_from_checkpoint(payload)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -141,10 +143,10 @@ def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS) -> E
     return ExportResult(out, files, diffs)
 
 
-def export(checkpoint: Path | str, fmt: str, out: Path | str) -> ExportResult:
+def export(checkpoint: Path | str, fmt: str, out: Path | str, payload: dict | None = None) -> ExportResult:
     if fmt not in FORMATS:
         raise ConfigError(f"unknown export format {fmt!r}; expected {', '.join(FORMATS)}")
-    return export_pupper(checkpoint, out)
+    return export_pupper(checkpoint, out, payload=payload)
 
 
 # the robot's config.yaml and README -----------------------------------------------------------
