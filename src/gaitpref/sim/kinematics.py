@@ -54,8 +54,12 @@ def lateral_velocity(quat: np.ndarray, lin_vel_world: np.ndarray) -> np.ndarray:
 
 
 def wrap(angle: np.ndarray) -> np.ndarray:
-    """Angles to [-pi, pi)."""
-    return np.mod(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
+    """Angles to [-pi, pi). A Python float stays one (float % is np.mod's rule, bit for bit):
+    course_references steps through a 1-D sequence in floats, where numpy's per-call
+    overhead would be most of the cost."""
+    if not isinstance(angle, float):
+        angle = np.asarray(angle)
+    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 HEADING_MEMORY_S = 2.0  # the course reference follows the heading with this time constant
@@ -72,9 +76,11 @@ def follow_heading(reference: np.ndarray, heading_now: np.ndarray, dt: float,
 def course_references(heading_seq: np.ndarray, dt: float, memory_s: float = HEADING_MEMORY_S) -> np.ndarray:
     """The reference before each step of a heading sequence (..., T), from the first heading."""
     heading_seq = np.asarray(heading_seq, dtype=np.float64)
-    out = np.empty_like(heading_seq)
-    ref = heading_seq[..., 0]
-    for t in range(heading_seq.shape[-1]):
-        out[..., t] = ref
-        ref = follow_heading(ref, heading_seq[..., t], dt, memory_s)
-    return out
+    # a single sequence steps in Python floats (about 10x faster than numpy scalars, same bits)
+    steps = heading_seq.tolist() if heading_seq.ndim == 1 else np.moveaxis(heading_seq, -1, 0)
+    refs = []
+    ref = steps[0]
+    for heading_now in steps:
+        refs.append(ref)
+        ref = follow_heading(ref, heading_now, dt, memory_s)
+    return np.moveaxis(np.array(refs, dtype=np.float64), 0, -1)

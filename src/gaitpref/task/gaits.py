@@ -25,8 +25,11 @@ class GaitPattern:
     def contacts(self, phase: np.ndarray) -> np.ndarray:
         """Desired contacts (..., 4) in {0, 1} for gait phase(s) in cycles."""
         phase = np.asarray(phase, dtype=np.float64)[..., None]
-        leg_phase = np.mod(phase + np.asarray(self.offsets), 1.0)
-        return (leg_phase < self.stance_ratio).astype(np.float64)
+        return self.in_stance(phase + np.asarray(self.offsets))
+
+    def in_stance(self, leg_phase: np.ndarray) -> np.ndarray:
+        """1 where a leg at phase + offset `leg_phase` (cycles, not yet wrapped) is in stance, else 0."""
+        return (np.mod(leg_phase, 1.0) < self.stance_ratio).astype(np.float64)
 
     def phase_at(self, time_s: np.ndarray) -> np.ndarray:
         return gait_phase(time_s, GAITS.index(self.name))
@@ -63,11 +66,25 @@ def agreement_per_step(contacts: np.ndarray, time_s: np.ndarray, gait: str,
 
 
 def best_shift(contacts: np.ndarray, time_s: np.ndarray, gait: str) -> float:
-    """The whole-pattern phase shift that best explains the measured contacts."""
+    """The whole-pattern phase shift that best explains the measured contacts: the fewest
+    mismatched (step, foot) contacts, the first such shift on a tie.
+
+    For a desired d in {0, 1}, |c - d| = c + d (1 - 2c), so a shift's mismatches are a
+    constant plus the sum of d (1 - 2c). Feet sharing an offset share d, and d depends on a
+    step only through its phase (a whole rollout has about a fifth as many distinct phases as
+    steps), so each distinct (phase, offset) is scored once, weighted by the sum of 1 - 2c
+    over its steps and feet. With 0/1 contacts every sum is an exact integer: the scores and
+    their ties are the (S, T, 4) count's, at a tenth of its cost."""
     pattern = PATTERNS[gait]
-    phases = pattern.phase_at(time_s)[None, :] + PHASE_SHIFTS[:, None]  # (S, T)
-    desired = pattern.contacts(phases)  # (S, T, 4)
-    score = np.mean(np.abs(desired - np.asarray(contacts, dtype=np.float64)[None]), axis=(1, 2))
+    contacts = np.asarray(contacts, dtype=np.float64)
+    phases, step_phase = np.unique(pattern.phase_at(time_s), return_inverse=True)
+    offsets, foot_offset = np.unique(pattern.offsets, return_inverse=True)
+    cell = step_phase.reshape(-1)[:, None] * len(offsets) + foot_offset[None, :]  # (T, 4)
+    weight = np.bincount(cell.reshape(-1), weights=(1.0 - 2.0 * contacts).reshape(-1),
+                         minlength=len(phases) * len(offsets))  # (U * O,)
+    shifted = phases[None, :] + PHASE_SHIFTS[:, None]  # (S, U), as the per-step sum
+    desired = pattern.in_stance(shifted[..., None] + offsets)  # (S, U, O)
+    score = desired.reshape(len(PHASE_SHIFTS), -1) @ weight
     return float(PHASE_SHIFTS[int(np.argmin(score))])
 
 
