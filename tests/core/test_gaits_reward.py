@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from gaitpref.task.gaits import PATTERNS, gait_match
+from gaitpref.sim import kinematics as kin
+from gaitpref.task.gaits import GAITS, PATTERNS, PHASE_SHIFTS, best_shift, gait_match
 from gaitpref.task.reward import RewardFeatures, reward
 
 
@@ -24,6 +25,56 @@ def test_gait_match_recognises_a_shifted_pattern():
     match = gait_match(contacts, t)
     assert match["pace"] > 0.97
     assert match["pace"] - max(match["trot"], match["bound"]) > 0.3
+
+
+def _best_shift_by_counting(contacts, t, gait):
+    """The plain definition: every shift's (S, T, 4) desired contacts, mismatches counted."""
+    pattern = PATTERNS[gait]
+    phases = pattern.phase_at(t)[None, :, None] + PHASE_SHIFTS[:, None, None] + np.asarray(pattern.offsets)
+    desired = (np.mod(phases, 1.0) < pattern.stance_ratio).astype(float)
+    mismatches = np.abs(desired - contacts[None]).sum(axis=(1, 2))
+    return float(PHASE_SHIFTS[int(np.argmin(mismatches))])
+
+
+def test_best_shift_is_the_fewest_mismatches_first_on_a_tie():
+    """best_shift scores each distinct phase once; it must pick what counting every step and
+    foot picks, ties included (a pattern's own contacts match several shifts equally)."""
+    rng = np.random.default_rng(4)
+    cases = []
+    for T in (1, 3, 150, 500):
+        t = np.arange(1, T + 1) * 0.02
+        cases += [(rng.integers(0, 2, (T, 4)).astype(float), t), (np.zeros((T, 4)), t), (np.ones((T, 4)), t),
+                  (rng.integers(0, 2, (T, 4)).astype(float), np.cumsum(rng.uniform(0.01, 0.03, T)))]
+        cases += [(PATTERNS[g].contacts(PATTERNS[g].phase_at(t) + shift), t)
+                  for g in GAITS for shift in (0.0, 0.37, 0.5, 5 / 36)]
+    for contacts, t in cases:
+        for gait in GAITS:
+            assert best_shift(contacts, t, gait) == _best_shift_by_counting(contacts, t, gait), (gait, len(t))
+
+
+def test_in_stance_wraps_the_phase_as_np_mod_does():
+    x = np.concatenate([np.random.default_rng(5).uniform(-3, 3, 10_000), np.arange(-4, 4, 0.25),
+                        [0.0, -0.0, np.nextafter(1.0, 0.0), -np.nextafter(1.0, 0.0), -1e-20, 1e-300]])
+    for pattern in PATTERNS.values():
+        want = (np.mod(x, 1.0) < pattern.stance_ratio).astype(float)
+        assert np.array_equal(pattern.in_stance(x), want)
+
+
+def test_course_references_step_like_follow_heading_on_arrays():
+    """A single heading sequence steps in Python floats; it must give what numpy's per-step
+    arrays give (a batch of sequences takes that path), bit for bit, across the +-pi seam."""
+    rng = np.random.default_rng(6)
+    seqs = np.stack([rng.uniform(-np.pi, np.pi, 300), kin.wrap(np.cumsum(rng.normal(0, 0.4, 300))),
+                     np.tile([np.pi, -np.pi, 3.1, -3.1], 75)])
+    batch = kin.course_references(seqs, 0.02)
+    for row, seq in zip(batch, seqs):
+        ref, want = np.asarray(seq[0]), []
+        for h in seq:
+            want.append(ref)
+            ref = kin.follow_heading(ref, np.asarray(h), 0.02)
+        assert np.array_equal(kin.course_references(seq, 0.02), np.array(want))
+        assert np.array_equal(row, np.array(want))
+    assert kin.wrap(3 * np.pi) == kin.wrap(np.array(3 * np.pi)) and isinstance(kin.wrap(1.0), float)
 
 
 def _random_features(rng, T=40):

@@ -75,6 +75,35 @@ def test_energy_and_gradient_match_a_plain_implementation(small_records, spec, l
         assert torch.allclose(grad[:, c], fd, rtol=1e-5, atol=1e-8)
 
 
+def test_utilities_quadratic_is_the_reward_across_the_box(small_records):
+    """value_and_grad reads u off its quadratic form (UtilityQuadratic); it must be the
+    reward's own segment returns anywhere in the box, corners included."""
+    obj, _, _ = _objective(small_records, SPECS[0])
+    obj.value_and_grad(torch.zeros(3, 2, dtype=torch.float64))
+    rng = np.random.default_rng(0)
+    corners = [[LOWER[0], LOWER[1]], [UPPER[0], UPPER[1]], [LOWER[0], UPPER[1]]]
+    for x in [torch.tensor(corners, dtype=torch.float64)] + [
+            torch.as_tensor(rng.uniform(LOWER[:2], UPPER[:2], (3, 2))) for _ in range(5)]:
+        u, du = obj._quadratic.at(x)
+        want = obj.utilities(x)
+        assert torch.allclose(u, want, rtol=0, atol=1e-12 * float(want.abs().max()))
+        xr = x.clone().requires_grad_(True)
+        (grad,) = torch.autograd.grad(obj.utilities(xr)[:, 0, 1].sum(), xr)  # one segment's du/dx
+        assert torch.allclose(du[:, 0, 1], grad, rtol=1e-10, atol=1e-12)
+
+
+def test_a_reward_not_quadratic_in_velocity_and_pitch_is_refused(small_records, monkeypatch):
+    """The quadratic form is exact only for a reward quadratic in velocity and pitch: another
+    reward must stop the fit with a clear error, not fit a wrong u."""
+    from gaitpref.preference import objective as objective_module
+
+    monkeypatch.setattr(objective_module, "reward",
+                        lambda f, omega, w: reward(f, omega, w) + omega[..., 0, None] ** 3)
+    obj, _, _ = _objective(small_records, SPECS[0])
+    with pytest.raises(ConfigError, match="not quadratic in velocity and pitch"):
+        obj.value_and_grad(torch.zeros(3, 2, dtype=torch.float64))
+
+
 @pytest.mark.parametrize("likelihood", ["bt", "pl"])
 def test_hessian_matches_autograd(small_records, likelihood):
     obj, features, data = _objective(small_records, SPECS[0], likelihood)

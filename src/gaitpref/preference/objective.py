@@ -23,8 +23,14 @@ rollouts as m - 1 comparisons' worth of evidence (its pairs are not independent)
       nll = mean_s sum_k [ |G_k| logsumexp_{j in G_k..G_K} u_j(s) - sum_{i in G_k} u_i(s) ].
 
 Each likelihood is implemented once (`RankingData.nll`) and returns its gradient with
-respect to u; `Objective.value_and_grad` pulls that back through the small graph
-x -> reward -> u, so the segment-pair tensors never enter autograd.
+respect to u; `Objective.value_and_grad` pulls that back through u's dependence on x, so the
+segment-pair tensors never enter autograd. The reward is quadratic in velocity and pitch
+(`gaitpref.task.reward`), hence so is every u: with z = x - mu,
+
+    u(x) = c + b z + 1/2 z^T A z    per (hypothesis, rollout, segment),
+
+read off the reward once per objective on a stencil of x (`UtilityQuadratic`, checked at a
+further point), after which each evaluation of E costs O(n S) instead of O(n T) plus autograd.
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ import torch.nn.functional as F
 from gaitpref.errors import ConfigError
 from gaitpref.preference.ranking import RankedSet
 from gaitpref.preference.segments import SegmentComparisons, SegmentSpec, segment_returns
-from gaitpref.task.omega import GAITS
+from gaitpref.task.omega import GAITS, LOWER, UPPER
 from gaitpref.task.reward import RewardFeatures, RewardWeights, reward
 
 LIKELIHOODS = ("bt", "pl")
@@ -117,6 +123,41 @@ class RankingData:
         return value.detach(), grad
 
 
+class UtilityQuadratic:
+    """u (H, n, S) as the exact quadratic c + b z + 1/2 z^T A z in z = x - centre, its
+    coefficients read off `utilities` on a stencil: u(0), u(+-h_d e_d), u(h_1 e_1 + h_2 e_2)."""
+
+    STEP = (UPPER[:2] - LOWER[:2]) / 4  # a quarter of the box: a quadratic is exact at any step
+    CHECK = (-0.7, 1.3)  # a further point, in steps, where the quadratic must agree with u
+    TOLERANCE = 1e-9  # relative to the largest |u|; rounding leaves ~1e-15
+
+    def __init__(self, utilities, centre: torch.Tensor, rows: int):
+        h = torch.as_tensor(self.STEP, dtype=DTYPE)
+        points = h * torch.tensor([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], self.CHECK],
+                                  dtype=DTYPE)  # (7, 2)
+        with torch.no_grad():  # one batched pass of the reward: 7 x (H, n, S)
+            u0, up1, um1, up2, um2, up12, check = utilities((centre + points)[:, None, :].expand(-1, rows, 2))
+        self.centre = centre
+        self.c = u0
+        self.b = torch.stack([(up1 - um1) / (2 * h[0]), (up2 - um2) / (2 * h[1])], dim=-1)
+        a11 = (up1 + um1 - 2 * u0) / h[0] ** 2
+        a22 = (up2 + um2 - 2 * u0) / h[1] ** 2
+        a12 = (up12 - up1 - up2 + u0) / (h[0] * h[1])
+        self.a = torch.stack([torch.stack([a11, a12], -1), torch.stack([a12, a22], -1)], -1)  # (H, n, S, 2, 2)
+        error = float((self.at((centre + points[-1]).expand(rows, 2))[0] - check).abs().max())
+        if error > self.TOLERANCE * (1.0 + float(u0.abs().max())):  # (a NaN goes on as before)
+            raise ConfigError(f"the reward is not quadratic in velocity and pitch (off by {error:.3g} "
+                              "at a check point), which the learning objective relies on")
+
+    def at(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """u (H, n, S) and du/dx (H, n, S, 2) at x (H, 2)."""
+        z = (x - self.centre)[:, None, None, :, None]  # (H, 1, 1, 2, 1)
+        az = (self.a @ z)[..., 0]  # (H, n, S, 2)
+        du = self.b + az
+        u = self.c + ((self.b + 0.5 * az) * z[..., 0]).sum(-1)
+        return u, du
+
+
 class Objective:
     """E_h(x) for the hypotheses h = (gaits[r], temperatures[r]), one row r of x each
     (`gaits` are indices into GAITS; one temperature serves every row)."""
@@ -139,15 +180,16 @@ class Objective:
         self._one_hot = torch.eye(len(GAITS), dtype=DTYPE)[list(self.gaits)]  # (H, 3)
         self.prior_mean = torch.as_tensor(prior_mean, dtype=DTYPE)
         self.prior_precision = 1.0 / torch.as_tensor(prior_sd, dtype=DTYPE) ** 2
+        self._quadratic: UtilityQuadratic | None = None  # built on the first value_and_grad
 
     # pieces -----------------------------------------------------------------------------------
     def omegas(self, x: torch.Tensor) -> torch.Tensor:
-        """(H, 5): each row's velocity and pitch with its hypothesis' one-hot gait."""
-        return torch.cat([x, self._one_hot], dim=-1)
+        """(..., H, 5): each row's velocity and pitch with its hypothesis' one-hot gait."""
+        return torch.cat([x, self._one_hot.expand(x.shape[:-1] + self._one_hot.shape[-1:])], dim=-1)
 
     def utilities(self, x: torch.Tensor) -> torch.Tensor:
-        """u (H, n, S): segment returns over tau under each row's omega."""
-        per_step = reward(self.features, self.omegas(x)[:, None, :], self.weights)  # (H, n, T)
+        """u (..., H, n, S): segment returns over tau under each row's omega, x (..., H, 2)."""
+        per_step = reward(self.features, self.omegas(x)[..., None, :], self.weights)  # (..., H, n, T)
         return segment_returns(per_step, self.starts, self.k) * self._inv_tau
 
     def prior(self, x: torch.Tensor) -> torch.Tensor:
@@ -160,12 +202,13 @@ class Objective:
     # value, gradient, curvature ---------------------------------------------------------------
     def value_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """E (H,) and dE/dx (H, 2) for every row at once."""
-        x = torch.as_tensor(x, dtype=DTYPE).detach().requires_grad_(True)
-        u = self.utilities(x)
-        nll, grad_u = self.data.nll(u.detach(), self.likelihood)
-        prior = self.prior(x)
-        (grad,) = torch.autograd.grad(torch.sum(u * grad_u) + prior.sum(), x)
-        return nll + prior.detach(), grad
+        x = torch.as_tensor(x, dtype=DTYPE).detach()
+        if self._quadratic is None:
+            self._quadratic = UtilityQuadratic(self.utilities, self.prior_mean, len(self.gaits))
+        u, du = self._quadratic.at(x)
+        nll, grad_u = self.data.nll(u, self.likelihood)
+        grad = torch.einsum("hns,hnsd->hd", grad_u, du) + self.prior_precision * (x - self.prior_mean)
+        return nll + self.prior(x), grad
 
     def hessian(self, x: torch.Tensor, step: float = 1e-5) -> torch.Tensor:
         """d2E/dx2 (H, 2, 2) by central differences of the exact gradient (four batched

@@ -29,7 +29,9 @@ class GaitPattern:
 
     def in_stance(self, leg_phase: np.ndarray) -> np.ndarray:
         """1 where a leg at phase + offset `leg_phase` (cycles, not yet wrapped) is in stance, else 0."""
-        return (np.mod(leg_phase, 1.0) < self.stance_ratio).astype(np.float64)
+        # x - floor(x) is np.mod(x, 1) bit for bit (exact for x >= 0; below 0 both round the
+        # same exact sum) and ~15x faster: this runs on every shift of every distinct phase
+        return ((leg_phase - np.floor(leg_phase)) < self.stance_ratio).astype(np.float64)
 
     def phase_at(self, time_s: np.ndarray) -> np.ndarray:
         return gait_phase(time_s, GAITS.index(self.name))

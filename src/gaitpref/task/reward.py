@@ -136,7 +136,9 @@ def pitch(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
 
 
 def gait(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
-    return torch.sum(f.gait_agreement * omega[..., 2:5], dim=-1)
+    # einsum, not (x * w).sum(-1): a reduction over a last axis of 3 is torch's slow case
+    # (7x slower for (3, 12, 500) steps)
+    return torch.einsum("...g,...g->...", f.gait_agreement, omega[..., 2:5])
 
 
 def action_rate(f: RewardFeatures, omega: torch.Tensor) -> torch.Tensor:
