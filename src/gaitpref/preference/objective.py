@@ -143,7 +143,8 @@ class UtilityQuadratic:
         a11 = (up1 + um1 - 2 * u0) / h[0] ** 2
         a22 = (up2 + um2 - 2 * u0) / h[1] ** 2
         a12 = (up12 - up1 - up2 + u0) / (h[0] * h[1])
-        self.a = torch.stack([torch.stack([a11, a12], -1), torch.stack([a12, a22], -1)], -1)  # (H, n, S, 2, 2)
+        # (H, n, S, 2, 2)
+        self.a = torch.stack([torch.stack([a11, a12], -1), torch.stack([a12, a22], -1)], -1)
         error = float((self.at((centre + points[-1]).expand(rows, 2))[0] - check).abs().max())
         if error > self.TOLERANCE * (1.0 + float(u0.abs().max())):  # (a NaN goes on as before)
             raise ConfigError(f"the reward is not quadratic in velocity and pitch (off by {error:.3g} "
