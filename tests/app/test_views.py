@@ -66,7 +66,7 @@ def test_confidence_with_gait_probabilities():
     omega = Omega(0.29, 0.2, 0.8, 0.2, 0.0)
     out = confidence(omega, {"velocity": 0.05, "pitch": 0.03}, {"trot": 0.8, "pace": 0.15, "bound": 0.05})
     gait = out["items"][2]
-    assert gait["probability"] == 0.8 and gait["certainty"] == 0.8 and gait["level"] == "sure"
+    assert gait["probability"] == 0.8 and gait["certainty"] == pytest.approx(0.7) and gait["level"] == "sure"
     assert gait["spread"] == "most likely a trot, 80 % (else a pace, 15 %)"  # the learner's words
     assert out["summary"].endswith("Most likely a trot, 80 % (else a pace, 15 %).")
 
@@ -82,3 +82,12 @@ def test_confidence_with_gait_probabilities():
 def test_gait_probabilities_from_a_learner_result(raw, expected):
     assert gait_probabilities_of(SimpleNamespace(gait_probabilities=raw)) == expected
     assert gait_probabilities_of(SimpleNamespace()) is None  # a learner without them
+
+
+@pytest.mark.parametrize("p_best,level", [(0.49, "unsure"), (0.65, "fairly sure"), (0.85, "sure")])
+def test_gait_confidence_counts_from_chance_not_from_zero(p_best, level):
+    """Three gaits: 49 % for the most probable is barely above a guess (33 %), not "fairly sure"."""
+    rest = (1.0 - p_best) / 2
+    out = confidence(Omega(0.2, 0.0, 1.0, 0.0, 0.0), {"velocity": 0.05, "pitch": 0.03},
+                     {"trot": p_best, "pace": rest, "bound": rest})
+    assert out["items"][2]["level"] == level

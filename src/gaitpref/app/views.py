@@ -9,9 +9,11 @@ Two pieces of wording live here, so the page only lays them out:
 - how sure the learned result is, per quantity: certainty = 1 - 2u/span, clipped to [0, 1],
   where u is the Laplace standard deviation of that component and span its range (u of half
   the range says nothing: 0; u = 0: 1); >= 0.7 "sure", >= 0.4 "fairly sure", else "unsure".
-  The gait's certainty is its probability where the learner gives one (`gait_probabilities`,
-  said in the learner's own words, `describe_gait_belief`: "most likely a trot, 80 % (else a
-  pace, 15 %)"), else the margin between the two largest gait weights."""
+  The gait's certainty is its probability above chance where the learner gives one
+  (`gait_probabilities`): (p - 1/3) / (2/3), so a three-way guess at 49 % reads "unsure", 65 %
+  "fairly sure", 80 % "sure" (the probability itself is said in the learner's own words,
+  `describe_gait_belief`: "most likely a trot, 80 % (else a pace, 15 %)"); else the margin
+  between the two largest gait weights."""
 
 from __future__ import annotations
 
@@ -107,7 +109,8 @@ def confidence(omega: Omega, uncertainty: dict, gait_probabilities: dict | None)
     gait = deployed.gait
     if gait_probabilities:
         prob = float(gait_probabilities.get(gait, 0.0))
-        c = prob
+        chance = 1.0 / len(GAITS)  # what knowing nothing gives the most probable gait at least
+        c = max(0.0, min(1.0, (prob - chance) / (1.0 - chance)))
         from gaitpref.preference.posterior import describe_gait_belief  # torch: only when needed
 
         belief = describe_gait_belief([float(gait_probabilities.get(g, 0.0)) for g in GAITS])
