@@ -169,9 +169,10 @@ def test_prepare_warms_the_caches(cache_dir):
 
 
 def test_gait_probes_cover_the_gaits_the_neighbours_leave_possible(prior):
-    """A description whose neighbours vote for more than one gait gets the best guess's speed
-    and pitch in each other gait with at least min_gait_vote of the vote ("plausible"); "last"
-    (the old rule) leaves them out."""
+    """A description whose neighbours vote for more than one gait gets a probe in each other
+    gait with at least min_gait_vote of the vote ("plausible"), near the best guess's speed and
+    pitch (probe_offset neighbourhood sds away, on opposite sides; 0: on the guess itself);
+    "last" (the old rule) leaves them out."""
     import dataclasses
 
     from gaitpref.language.offline import OfflinePrior
@@ -185,7 +186,18 @@ def test_gait_probes_cover_the_gaits_the_neighbours_leave_possible(prior):
     possible = {g for g, v in votes.items() if v >= prior.settings.min_gait_vote and g != best.gait}
     expected = sorted(possible, key=lambda g: -votes[g])[:2]  # n = 4: two slots, one kept for a draw
     assert expected and [o.gait for o in probes] == expected
-    for o in probes:  # only the gait differs from the best guess
+    s = prior.settings
+    assert s.probe_offset > 0 and len(probes) == 2
+    offsets = np.array([(o.velocity - best.velocity, o.pitch - best.pitch) for o in probes])
+    assert np.all(np.abs(offsets) <= np.array(s.max_probe_step) + 1e-3)
+    assert np.any(np.abs(offsets) >= np.array(s.min_probe_step) * 0.5, axis=1).all()  # moved off it
+    assert offsets[0] == pytest.approx(-offsets[1], abs=2e-3)  # opposite sides (3 decimals)
+    on_guess = OfflinePrior(library=prior.library, embedder=prior.embedder,
+                            settings=dataclasses.replace(s, probe_offset=0.0))
+    props0 = on_guess.propose_detailed(text, 4, seed=0)
+    probes0 = [o for o, c in zip(props0.omegas, props0.candidates) if c.source == "gait-probe"]
+    assert [o.gait for o in probes0] == expected
+    for o in probes0:  # only the gait differs from the best guess
         assert (o.velocity, o.pitch) == (best.velocity, best.pitch) and o.gait != best.gait
     one = OfflinePrior(library=prior.library, embedder=prior.embedder,
                        settings=dataclasses.replace(prior.settings, max_gait_probes=1))

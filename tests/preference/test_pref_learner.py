@@ -170,9 +170,11 @@ def test_fit_returns_a_deployable_result_with_gait_probabilities(small_records):
     assert d["gait"] == result.deployed.gait and set(d["uncertainty"]) == {
         "velocity", "pitch", "trot", "pace", "bound"}
     assert set(d["gait_probabilities"]) == set(GAITS) and d["gait_belief"].startswith("most likely a ")
-    # the fit is a minimum: each gait's gradient vanishes (or points out of the box)
-    default = LearnConfig()
-    obj, _, _ = _objective(small_records, default.segments, tau=default.temperatures[0])
+    # the fit is a minimum: each gait's gradient vanishes (or points out of the box); with one
+    # temperature (with several, a gait's figures are their evidence-weighted average)
+    single = LearnConfig(temperatures=(0.5,))
+    result = learn(small_records, parse_ranking(RANKING, 4), single)
+    obj, _, _ = _objective(small_records, single.segments, tau=single.temperatures[0])
     x = torch.tensor([[f.velocity, f.pitch] for f in result.gait_fits], dtype=torch.float64)
     _, grad = obj.value_and_grad(x)
     at_lower = x <= torch.as_tensor(LOWER[:2]) + 1e-9

@@ -46,9 +46,9 @@ def test_spread_follows_the_uncertainty_within_limits():
         radius = [math.hypot(o.velocity / step_v, o.pitch / step_p) for o, _ in out[1:]]
         assert radius == pytest.approx([1.0] * 6, abs=0.03)  # 3 decimals of rounding
 
-    on_ellipse(0.1, 0.06, 0.1, 0.06)  # one sd each way
+    on_ellipse(0.1, 0.06, s.radius * 0.1, s.radius * 0.06)  # `radius` sds each way
     on_ellipse(1e-4, 1e-4, s.min_velocity_step, s.min_pitch_step)  # sure: still tell-apart far
-    on_ellipse(5.0, None, s.max_velocity_step, s.unknown_pitch_sd)  # capped; unknown: default
+    on_ellipse(5.0, None, s.max_velocity_step, s.radius * s.unknown_pitch_sd)  # capped; unknown: default
 
 
 def test_candidates_at_a_bound_fold_back_inside():

@@ -38,8 +38,11 @@ class PriorSettings:
     max_gait_probes: int = 2  # at most this many probes (2: every other gait)
     # probes sit this many neighbourhood sds (similarity-weighted sd of the entries' speed and
     # pitch) from the best guess, on opposite sides, so they also say which way speed and
-    # pitch should move; 0 puts them on the guess itself
-    probe_offset: float = 0.0
+    # pitch should move; 0 puts them on the guess itself. A quarter sd (Pupper v3 model, 5
+    # seeds, with the learner's three temperatures): LGPL n = 4 paper 0.0022 -> 0.0018, dev
+    # 0.0065 -> 0.0062, gait right in every cell; a whole sd confounded gait with speed (dev
+    # gait accuracy 0.96, deployed 0.021)
+    probe_offset: float = 0.25
     min_probe_step: tuple[float, float] = (0.05, 0.04)  # m/s, rad
     max_probe_step: tuple[float, float] = (0.2, 0.12)
     # this share of the slots left after the gait probes (rounded up) goes to "spread

@@ -41,8 +41,12 @@ class LearnConfig:
     segments: SegmentSpec = field(default_factory=SegmentSpec)
     likelihood: str = "bt"  # "bt": Bradley-Terry over segment pairs (the paper's); "pl"
     # Bradley-Terry temperatures on length-normalised returns (1 / the person's assumed
-    # rationality); with several, their evidence weighs them like the gaits'
-    temperatures: tuple[float, ...] = (0.5,)
+    # rationality); with several, their evidence weighs them like the gaits'. Three, so that a
+    # consistent ranking is read sharply and a noisy one softly: on the Pupper v3 model (5
+    # seeds, offline prior) (0.5,) alone left LGPL at n = 4 within 10-20 % of the top pick
+    # (its likelihood too flat to move off the candidates' mean, dev 0.0097 vs top-1 0.0105);
+    # (0.5, 0.1, 0.02) took it to 0.0065 with the gait right in every dev cell (docs/results)
+    temperatures: tuple[float, ...] = (0.5, 0.1, 0.02)
     # Gaussian prior around the candidates' mean velocity and pitch
     velocity_prior_sd: float = 0.29  # m/s
     pitch_prior_sd: float = 0.17  # rad
@@ -169,10 +173,24 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
     objective = Objective(features, data, gait_of, mu, (config.velocity_prior_sd, config.pitch_prior_sd),
                           config.likelihood, tau_of, config.weights)
 
-    x0 = np.tile(mu, (len(gait_of), 1))
-    found = minimise(objective.value_and_grad, x0, LOWER[:2], UPPER[:2], config.max_iter,
-                     config.tolerance)
-    x = found.x
+    # one L-BFGS-B run per temperature, softest first, each starting from the one before: the
+    # sharper likelihoods start near their minimum, and no temperature's curvature shares a
+    # Hessian estimate with another's (one joint run of three temperatures: 47 iterations over
+    # all nine rows; this way 0.10 s -> see docs/results `bench learn`)
+    order = sorted(range(len(temps)), key=lambda t: -temps[t])
+    x = torch.empty(len(gait_of), 2, dtype=DTYPE)
+    start = np.tile(mu, (len(GAITS), 1))
+    iterations = evaluations = 0
+    converged = True
+    for t in order:
+        rows = slice(t * len(GAITS), (t + 1) * len(GAITS))
+        found = minimise(lambda z, rows=rows: objective.value_and_grad(z, rows), start, LOWER[:2], UPPER[:2],
+                         config.max_iter, config.tolerance)
+        x[rows] = found.x
+        start = found.x.numpy()
+        iterations += found.iterations
+        evaluations += found.evaluations
+        converged = converged and found.converged
     energy, _ = objective.value_and_grad(x)
     hessians = objective.hessian(x)
     evidence = log_evidence(energy, hessians).numpy().reshape(len(temps), len(GAITS))
@@ -215,7 +233,7 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
         accuracy=accuracy, segment_accuracy=float(seg_acc[0]), uncertainty=uncertainty,
         prior_mean=(float(mu[0]), float(mu[1])), gait_prior=tuple(float(p) for p in prior),
         n_rollouts=n, n_pairs=len(pairs), n_comparisons=data.comparisons.count, length=length,
-        iterations=found.iterations, evaluations=found.evaluations, converged=found.converged,
+        iterations=iterations, evaluations=evaluations, converged=converged,
         seconds=time.perf_counter() - start_time, config=config)
 
 

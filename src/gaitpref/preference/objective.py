@@ -150,12 +150,13 @@ class UtilityQuadratic:
             raise ConfigError(f"the reward is not quadratic in velocity and pitch (off by {error:.3g} "
                               "at a check point), which the learning objective relies on")
 
-    def at(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """u (H, n, S) and du/dx (H, n, S, 2) at x (H, 2)."""
+    def at(self, x: torch.Tensor, rows: slice = slice(None)) -> tuple[torch.Tensor, torch.Tensor]:
+        """u (H, n, S) and du/dx (H, n, S, 2) at x (H, 2), for the hypotheses `rows`."""
         z = (x - self.centre)[:, None, None, :, None]  # (H, 1, 1, 2, 1)
-        az = (self.a @ z)[..., 0]  # (H, n, S, 2)
-        du = self.b + az
-        u = self.c + ((self.b + 0.5 * az) * z[..., 0]).sum(-1)
+        a, b = self.a[rows], self.b[rows]
+        az = (a @ z)[..., 0]  # (H, n, S, 2)
+        du = b + az
+        u = self.c[rows] + ((b + 0.5 * az) * z[..., 0]).sum(-1)
         return u, du
 
 
@@ -193,6 +194,25 @@ class Objective:
         per_step = reward(self.features, self.omegas(x)[..., None, :], self.weights)  # (..., H, n, T)
         return segment_returns(per_step, self.starts, self.k) * self._inv_tau
 
+    def _build_quadratic(self) -> UtilityQuadratic:
+        """The rows' quadratics from one stencil pass per distinct gait: a row's utilities are
+        its gait's at temperature 1, times 1/tau (three temperatures: a third of the reward
+        passes)."""
+        distinct = list(dict.fromkeys(self.gaits))
+        one_hot = torch.eye(len(GAITS), dtype=DTYPE)[distinct]
+
+        def unit_utilities(x: torch.Tensor) -> torch.Tensor:  # (..., G, 2) -> (..., G, n, S)
+            omegas = torch.cat([x, one_hot.expand(x.shape[:-1] + one_hot.shape[-1:])], dim=-1)
+            return segment_returns(reward(self.features, omegas[..., None, :], self.weights), self.starts, self.k)
+
+        q = UtilityQuadratic(unit_utilities, self.prior_mean, len(distinct))
+        index = [distinct.index(g) for g in self.gaits]
+        inv_tau = self._inv_tau  # (H, 1, 1)
+        q.c = q.c[index] * inv_tau
+        q.b = q.b[index] * inv_tau[..., None]
+        q.a = q.a[index] * inv_tau[..., None, None]
+        return q
+
     def prior(self, x: torch.Tensor) -> torch.Tensor:
         return 0.5 * torch.sum(self.prior_precision * (x - self.prior_mean) ** 2, dim=-1)
 
@@ -201,12 +221,13 @@ class Objective:
             return self.data.nll(self.utilities(x), self.likelihood)[0]
 
     # value, gradient, curvature ---------------------------------------------------------------
-    def value_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """E (H,) and dE/dx (H, 2) for every row at once."""
+    def value_and_grad(self, x: torch.Tensor, rows: slice = slice(None)) -> tuple[torch.Tensor, torch.Tensor]:
+        """E (H,) and dE/dx (H, 2) for every row at once (or for the rows `rows`, x holding
+        only theirs)."""
         x = torch.as_tensor(x, dtype=DTYPE).detach()
         if self._quadratic is None:
-            self._quadratic = UtilityQuadratic(self.utilities, self.prior_mean, len(self.gaits))
-        u, du = self._quadratic.at(x)
+            self._quadratic = self._build_quadratic()
+        u, du = self._quadratic.at(x, rows)
         nll, grad_u = self.data.nll(u, self.likelihood)
         grad = torch.einsum("hns,hnsd->hd", grad_u, du) + self.prior_precision * (x - self.prior_mean)
         return nll + self.prior(x), grad

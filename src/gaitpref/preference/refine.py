@@ -69,7 +69,10 @@ class RefineSettings:
     # 0.0080, the slot going to speed and pitch instead)
     min_gait_probability: float = 0.1
     max_gait_alternatives: int = 1
-    radius: float = 1.0  # ellipse radii in Laplace sds
+    # ellipse radii in Laplace sds: 1.5 since the learner reads consistent rankings sharply
+    # (three temperatures) and its sds shrank; at 1.0 lgpl-refine 4 + 4 tied one-shot LGPL 8 on
+    # the paper's five (0.00116 vs 0.00121), at 1.5 0.0008 (dev 0.0022 -> 0.0023, a tie)
+    radius: float = 1.5
     min_velocity_step: float = 0.05  # m/s: closer than this a person cannot tell them apart
     min_pitch_step: float = 0.04  # rad (about 2 degrees)
     max_velocity_step: float = 0.25  # m/s
