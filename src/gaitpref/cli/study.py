@@ -74,12 +74,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refine-setting", type=_setting, action="append", metavar="NAME=VALUE",
                         help="override a refine setting (gaitpref.preference.refine.RefineSettings), "
                              "e.g. radius=2")
+    parser.add_argument("--learn-setting", type=_setting, action="append", metavar="NAME=VALUE",
+                        help="override a learning setting (gaitpref.preference.learner.LearnConfig), "
+                             "e.g. likelihood=pl for Plackett-Luce over each whole ranking")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--no-progress", action="store_true")
 
 
 def run(args: argparse.Namespace) -> int:
     from gaitpref.language.offline import PriorSettings
+    from gaitpref.preference.learner import LearnConfig
     from gaitpref.preference.refine import RefineSettings
     from gaitpref.study.report import headline, plot_mse, summary_markdown
     from gaitpref.study.runner import StudyConfig, run_study
@@ -93,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
                          backend=args.backend, noise=args.noise, rationality=args.rationality,
                          seconds=args.seconds, jobs=args.jobs, policy=args.policy, cache=args.cache,
                          prior=_settings(args.prior_setting, PriorSettings, "--prior-setting"),
-                         refine=_settings(args.refine_setting, RefineSettings, "--refine-setting"))
+                         refine=_settings(args.refine_setting, RefineSettings, "--refine-setting"),
+                         learn=_settings(args.learn_setting, LearnConfig, "--learn-setting"))
     from gaitpref.preference.oracle import OracleUser
 
     OracleUser(tasks[0].omega, rationality=config.rationality, mistake_rate=config.noise)  # checks both
