@@ -2,9 +2,10 @@
 
 The policy runs one gait, so the fit does too: for each gait g it finds the MAP velocity and
 pitch under omega_g = [v, pitch, onehot(g)] (`objective`: Bradley-Terry over sub-segment
-comparisons, or Plackett-Luce; a Gaussian prior around the candidates' mean), all gaits in
-one batched L-BFGS-B run (`optimisation`), then compares the gaits by their Laplace
-evidence, giving P(gait | rankings) (`posterior`). The deployed omega is the most probable
+comparisons, or Plackett-Luce; a Gaussian prior around the candidates' mean) at each of a
+few Bradley-Terry temperatures, all gaits of a temperature in one batched L-BFGS-B run
+(`optimisation`), then compares the (gait, temperature) hypotheses by their Laplace evidence,
+giving P(gait | rankings) with the temperatures summed out (`posterior`). The deployed omega is the most probable
 gait with its own MAP velocity and pitch; the raw omega carries the gait probabilities as
 its gait weights.
 
@@ -175,8 +176,8 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
 
     # one L-BFGS-B run per temperature, softest first, each starting from the one before: the
     # sharper likelihoods start near their minimum, and no temperature's curvature shares a
-    # Hessian estimate with another's (one joint run of three temperatures: 47 iterations over
-    # all nine rows; this way 0.10 s -> see docs/results `bench learn`)
+    # Hessian estimate with another's (one joint run of all nine rows took 47 iterations, 0.16 s
+    # at n = 12; this way 0.08 s: docs/results, `bench learn`)
     order = sorted(range(len(temps)), key=lambda t: -temps[t])
     x = torch.empty(len(gait_of), 2, dtype=DTYPE)
     start = np.tile(mu, (len(GAITS), 1))
