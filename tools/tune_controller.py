@@ -11,8 +11,10 @@ threshold (velocity, pitch, contact agreement, agreement margin), a heading drif
 0.015 rad/s, and no falls (10 each); bound also scores the policy grid's faster, steeper cells
 for falls and rough tracking, since the learned policy is taught from this controller there.
 With --median, each cell's figures are the contract's seed statistic over the `--reps`
-rollouts (median; a fall on any counts) and every generation is scored on the same seed, so
-the search sees the contract test's verdict, not one noisy draw. Prints the best setting per
+rollouts (median; a fall on any counts) and every generation is scored on the same seeds
+(`--seeds`, default 0; each seed's statistic scored and summed), so the search sees the
+contract test's verdict, not one noisy draw. One seed's draws missed falls that other seeds
+showed (pace, v = +0.5: none in seed 0's ten, one in each block of five seeds 0-14). Prints the best setting per
 generation; --out writes it as JSON ControllerConfig overrides
 (tuple fields with only this gait's entry changed)."""
 
@@ -134,7 +136,8 @@ def main() -> int:
     ap.add_argument("--pop", type=int, default=10)
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--sigma", type=float, default=0.3, help="initial step, as a fraction of each value")
-    ap.add_argument("--median", action="store_true", help="score the seed statistic on one fixed seed")
+    ap.add_argument("--median", action="store_true", help="score the seed statistic on fixed seeds")
+    ap.add_argument("--seeds", default="0", help="with --median: comma list of seeds, each scored")
     ap.add_argument("--start", help="JSON ControllerConfig overrides to start from")
     ap.add_argument("--out")
     args = ap.parse_args()
@@ -146,13 +149,21 @@ def main() -> int:
                    for n in names])
     scale = np.maximum(np.abs(x0), [SCALE_FLOOR.get(n, 0.02) for n in names])  # in units of each value's size
     es = cma.CMAEvolutionStrategy(np.zeros(len(names)), args.sigma, {"popsize": args.pop, "seed": 1, "verbose": -9})
-    best = (score([base], args.gait, args.reps, 0, args.median)[0], x0)
+    fixed = [int(x) for x in args.seeds.split(",")]
+
+    def scored(configs: list[ControllerConfig], gen: int) -> list[float]:
+        if not args.median:
+            return score(configs, args.gait, args.reps, gen + 1)
+        per_seed = [score(configs, args.gait, args.reps, seed, True) for seed in fixed]
+        return [float(sum(values)) for values in zip(*per_seed)]
+
+    best = (scored([base], -1)[0], x0)
     print(f"start score {best[0]:.3f} {dict(zip(names, np.round(x0, 4).tolist()))}", flush=True)
     for gen in range(args.gens):
         t0 = time.time()
         zs = es.ask()
         configs = [with_values(base, args.gait, names, x0 + scale * z) for z in zs]
-        scores = score(configs, args.gait, args.reps, 0 if args.median else gen + 1, args.median)
+        scores = scored(configs, gen)
         es.tell(zs, scores)
         i = int(np.argmin(scores))
         if scores[i] < best[0]:
