@@ -34,14 +34,20 @@ _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
 @dataclass(frozen=True)
 class ControllerConfig:
     # every numeric field but ramp_s takes a float (every gait) or a (trot, pace, bound)
-    # tuple, see _per_gait: the gaits load the legs differently
+    # tuple, see _per_gait: the gaits load the legs differently.
+    # Pace's lift, yaw_torque_gain, drive_force(_backward), speed_force_gain and
+    # swing_overshoot(_backward) retuned together by CMA-ES on the contract's seed statistic
+    # over seeds 4, 5 and 13 (`tools/tune_controller.py pace ... --median --seeds 4,5,13`):
+    # worst statistic margins over seeds 0-29 velocity 0.017 -> 0.038, agreement 0.032 ->
+    # 0.048, yaw -0.006 -> 0.022, falls 1 -> 0 of 450 (its backward overshoot, -0.016 in the
+    # search, set to 0)
     height: float | tuple[float, float, float] = (0.125, 0.122, 0.119)  # nominal foot depth below the hips
     crouch_at_max_pitch: float | tuple[float, float, float] = (0.0244, 0.02, 0.02)  # lower the body a little at pitch = +0.3 (nose up)
     # and at pitch = -0.3 (nose down): lower hips reach further forward within the hip stop,
     # which the front feet need when nose-down. Trot at -0.5 m/s / -0.3 rad: -0.16 -> -0.41
     # m/s with 0.045 (the same crouch nose-up cost agreement: 0.54 at -0.5 / +0.3)
     crouch_at_max_nose_down: float | tuple[float, float, float] = (0.0344, 0.02, 0.02)
-    lift: float | tuple[float, float, float] = (0.0237, 0.0412, 0.0292)  # swing height per gait
+    lift: float | tuple[float, float, float] = (0.0237, 0.0477, 0.0292)  # swing height per gait
     # fraction of the swing by which the foot's height profile ends early (see act). Trot:
     # misses 8 -> 6 on seeds 0 and 1 (the v = -0.25 row passes); pace and bound: no clear gain
     touchdown_early: float | tuple[float, float, float] = (0.169, 0.0, 0.0)
@@ -77,7 +83,7 @@ class ControllerConfig:
     # feet's tangential ground forces (N m per rad/s of turn-rate error)
     heading_gain: float | tuple[float, float, float] = (4.0, 4.0, 2.0)  # rad/s of turn command per rad of heading error
     max_turn_rate: float | tuple[float, float, float] = (1.0, 1.0, 0.5)  # rad/s
-    yaw_torque_gain: float | tuple[float, float, float] = (0.393, 0.6, 0.5)
+    yaw_torque_gain: float | tuple[float, float, float] = (0.393, 0.622, 0.5)
     load_compensation: float = 1.5
     stance_width: float = 0.0
     # fraction of the body pitch the feet are kept gravity-vertical for: the hips' forward
@@ -89,7 +95,7 @@ class ControllerConfig:
     # body was carried at about half the commanded speed
     # Bound: 18 with the rear push (the +0.25 m/s row was slow): misses 5 -> 2 over seeds 0-3
     # (17 and 20 each gave 6-7 and a fall: sensitive)
-    drive_force: float | tuple[float, float, float] = (8.06, 9.31, 14.7)  # N per m/s, forward
+    drive_force: float | tuple[float, float, float] = (8.06, 9.61, 14.7)  # N per m/s, forward
     # added to drive_force when walking forward nose-down, in full at pitch -0.3 rad (scaled by
     # the commanded nose-down pitch): the front feet lack forward reach then (hip stop). Bound
     # 16 (8 at its -0.15 rad): +0.25 m/s / -0.15 rad speed +0.104 -> +0.175 on seed 0, misses
@@ -99,19 +105,19 @@ class ControllerConfig:
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
-    drive_force_backward: float | tuple[float, float, float] = (25.8, 9.99, 9.81)
+    drive_force_backward: float | tuple[float, float, float] = (25.8, 9.37, 9.81)
     # N per m/s of speed error. Bound: 40 (and a 15 N per m/s forward drive) took its misses
     # 17 -> 13 over seeds 0-3 (the +0.25 m/s row gets closer to its speed), no falls
-    speed_force_gain: float | tuple[float, float, float] = (44.0, 18.3, 45.9)
+    speed_force_gain: float | tuple[float, float, float] = (44.0, 19.19, 45.9)
     # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
     # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
     sway: float | tuple[float, float, float] = (0.0, 0.494, 0.561)
     sway_lead: float | tuple[float, float, float] = (0.25, 0.369, 0.25)  # cycles of anticipation: the body needs time to get there
     # the lagging swing foot lands short: pull its target forward mid-swing
-    swing_overshoot: float | tuple[float, float, float] = (0.681, 0.421, 0.511)
+    swing_overshoot: float | tuple[float, float, float] = (0.681, 0.335, 0.511)
     # the same when walking backward: the knees point back, so the backward swing is not the
     # forward one mirrored. Pace at -0.25 m/s: agreement 0.64-0.86 -> 0.84-0.92 with 0
-    swing_overshoot_backward: float | tuple[float, float, float] = (0.617, 0.00896, 0.53)
+    swing_overshoot_backward: float | tuple[float, float, float] = (0.617, 0.0, 0.53)
     # shorter stances at speed leave the soft servos more time to swing the leg through;
     # the contact pattern shifts a little (agreement costs about the same fraction). Not for
     # pace: there the shorter stance cut its speed (0.25 -> 0.13 m/s) rather than helping
