@@ -47,10 +47,7 @@ class ControllerConfig:
     # which the front feet need when nose-down. Trot at -0.5 m/s / -0.3 rad: -0.16 -> -0.41
     # m/s with 0.045 (the same crouch nose-up cost agreement: 0.54 at -0.5 / +0.3)
     crouch_at_max_nose_down: float | tuple[float, float, float] = (0.0344, 0.02, 0.02)
-    # swing height per gait. Bound 0.027 (was 0.0292): its one fall in seeds 0-29 (v=-0.25
-    # p=-0.15, seed 10) gone, none in seeds 0-59, worst statistic margins velocity 0.054 ->
-    # 0.058, agreement 0.108 -> 0.137 (`tools/contract_margins.py 0-59 bound --statistic`)
-    lift: float | tuple[float, float, float] = (0.0237, 0.0477, 0.027)
+    lift: float | tuple[float, float, float] = (0.0237, 0.0477, 0.0292)  # swing height per gait
     # fraction of the swing by which the foot's height profile ends early (see act). Trot:
     # misses 8 -> 6 on seeds 0 and 1 (the v = -0.25 row passes); pace and bound: no clear gain
     touchdown_early: float | tuple[float, float, float] = (0.169, 0.0, 0.0)
