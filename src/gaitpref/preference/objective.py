@@ -150,6 +150,15 @@ class UtilityQuadratic:
             raise ConfigError(f"the reward is not quadratic in velocity and pitch (off by {error:.3g} "
                               "at a check point), which the learning objective relies on")
 
+    def rows(self, index: Sequence[int], scale: torch.Tensor) -> "UtilityQuadratic":
+        """The quadratic of rows `index` of this one, each times `scale` (H, 1, 1)."""
+        out = object.__new__(UtilityQuadratic)
+        out.centre = self.centre
+        out.c = self.c[index] * scale
+        out.b = self.b[index] * scale[..., None]
+        out.a = self.a[index] * scale[..., None, None]
+        return out
+
     def at(self, x: torch.Tensor, rows: slice = slice(None)) -> tuple[torch.Tensor, torch.Tensor]:
         """u (H, n, S) and du/dx (H, n, S, 2) at x (H, 2), for the hypotheses `rows`."""
         z = (x - self.centre)[:, None, None, :, None]  # (H, 1, 1, 2, 1)
@@ -191,8 +200,13 @@ class Objective:
 
     def utilities(self, x: torch.Tensor) -> torch.Tensor:
         """u (..., H, n, S): segment returns over tau under each row's omega, x (..., H, 2)."""
-        per_step = reward(self.features, self.omegas(x)[..., None, :], self.weights)  # (..., H, n, T)
-        return segment_returns(per_step, self.starts, self.k) * self._inv_tau
+        return self._segment_returns(x, self._one_hot) * self._inv_tau
+
+    def _segment_returns(self, x: torch.Tensor, one_hot: torch.Tensor) -> torch.Tensor:
+        """(..., G, n, S) segment returns at temperature 1 under [x, one_hot] per row."""
+        omegas = torch.cat([x, one_hot.expand(x.shape[:-1] + one_hot.shape[-1:])], dim=-1)
+        per_step = reward(self.features, omegas[..., None, :], self.weights)  # (..., G, n, T)
+        return segment_returns(per_step, self.starts, self.k)
 
     def _build_quadratic(self) -> UtilityQuadratic:
         """The rows' quadratics from one stencil pass per distinct gait: a row's utilities are
@@ -200,18 +214,8 @@ class Objective:
         passes)."""
         distinct = list(dict.fromkeys(self.gaits))
         one_hot = torch.eye(len(GAITS), dtype=DTYPE)[distinct]
-
-        def unit_utilities(x: torch.Tensor) -> torch.Tensor:  # (..., G, 2) -> (..., G, n, S)
-            omegas = torch.cat([x, one_hot.expand(x.shape[:-1] + one_hot.shape[-1:])], dim=-1)
-            return segment_returns(reward(self.features, omegas[..., None, :], self.weights), self.starts, self.k)
-
-        q = UtilityQuadratic(unit_utilities, self.prior_mean, len(distinct))
-        index = [distinct.index(g) for g in self.gaits]
-        inv_tau = self._inv_tau  # (H, 1, 1)
-        q.c = q.c[index] * inv_tau
-        q.b = q.b[index] * inv_tau[..., None]
-        q.a = q.a[index] * inv_tau[..., None, None]
-        return q
+        unit = UtilityQuadratic(lambda x: self._segment_returns(x, one_hot), self.prior_mean, len(distinct))
+        return unit.rows([distinct.index(g) for g in self.gaits], self._inv_tau)
 
     def prior(self, x: torch.Tensor) -> torch.Tensor:
         return 0.5 * torch.sum(self.prior_precision * (x - self.prior_mean) ** 2, dim=-1)
