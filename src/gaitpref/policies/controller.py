@@ -105,7 +105,12 @@ class ControllerConfig:
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
-    drive_force_backward: float | tuple[float, float, float] = (25.8, 9.37, 9.81)
+    # Bound 11.0 (was 9.81): its one fall in seeds 0-29 (v=-0.25 p=-0.15, seed 10) gone, none
+    # in seeds 0-59, worst statistic margins velocity 0.055, agreement 0.086, yaw 0.028
+    # (`tools/contract_margins.py 0-59 bound --statistic`). Swing height 0.027 did as well on
+    # the contract but flipped a study cell's gait (excited, seed 2: the trot outscored the
+    # forward bound); the backward drive leaves forward bounds as they were
+    drive_force_backward: float | tuple[float, float, float] = (25.8, 9.37, 11.0)
     # N per m/s of speed error. Bound: 40 (and a 15 N per m/s forward drive) took its misses
     # 17 -> 13 over seeds 0-3 (the +0.25 m/s row gets closer to its speed), no falls
     speed_force_gain: float | tuple[float, float, float] = (44.0, 19.19, 45.9)
