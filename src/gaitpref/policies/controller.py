@@ -100,8 +100,11 @@ class ControllerConfig:
     # the commanded nose-down pitch): the front feet lack forward reach then (hip stop). Bound
     # 16 (8 at its -0.15 rad): +0.25 m/s / -0.15 rad speed +0.104 -> +0.175 on seed 0, misses
     # 2 -> 0 over seeds 0-3, 7 -> 5 over seeds 4-7 (falls unchanged). Sensitive: 8, 12 and 14
-    # each left a miss on seeds 0-3 (4, 18 and 20 did not)
-    drive_force_nose_down: float | tuple[float, float, float] = (0.0, 0.0, 15.1)
+    # each left a miss on seeds 0-3 (4, 18 and 20 did not). Trot 6 (was 0): +0.5 m/s / -0.3 rad
+    # was the trot's closest cell, 0.031 inside the speed tolerance (statistic over seeds 0-4);
+    # with 6 the trot's worst velocity margin is 0.045 over seeds 0-29, the other figures as
+    # they were (3 gave 0.044)
+    drive_force_nose_down: float | tuple[float, float, float] = (6.0, 0.0, 15.1)
     # the same when walking backward (the knees point back: the legs push differently each
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
