@@ -120,6 +120,11 @@ class ControllerConfig:
     # shift the body toward the feet that will carry it (pace: sideways, bound: fore-aft):
     # a pair alone cannot hold the body up unless it is under it. Fraction per gait.
     sway: float | tuple[float, float, float] = (0.0, 0.494, 0.561)
+    # taken off sway in full at +0.5 m/s forward (scaled by forward speed). Pace 0.044: at +0.5
+    # m/s level it fell in 2-3 of 60 seeds on an AMD EPYC (none on the machine it was tuned on),
+    # spinning off its heading first; 0.45 sway there took falls to 0 of 120 seeds, while 0.45
+    # at every speed cost the backward nose-up row its speed (margin 0.043 -> 0.000)
+    sway_drop_at_max_forward_speed: float | tuple[float, float, float] = (0.0, 0.044, 0.0)
     sway_lead: float | tuple[float, float, float] = (0.25, 0.369, 0.25)  # cycles of anticipation: the body needs time to get there
     # the lagging swing foot lands short: pull its target forward mid-swing
     swing_overshoot: float | tuple[float, float, float] = (0.681, 0.335, 0.511)
@@ -238,7 +243,7 @@ class GaitController:
         y = ((g("lateral_feedback") * v_lat)[:, None] + robot.SIDE * (robot.FOOT_OUTBOARD + g("stance_width")[:, None])
              + y_turn)
         support = self._support_centroid(phase + g("sway_lead"), gait, stance_ratio)  # (N, 2)
-        sway = (g("sway") * ramp)[:, None]
+        sway = ((g("sway") - g("sway_drop_at_max_forward_speed") * np.clip(v_cmd, 0.0, None) / 0.5) * ramp)[:, None]
         x = x - sway * support[:, 0:1]
         y = y - sway * support[:, 1:2]
 
