@@ -185,7 +185,9 @@ def test_video_queue_survives_a_restart(tmp_path):
     assert not all(v.exists() for v in videos)
     srv = Server(data, port=srv.port, videos=True).start()
     try:
-        deadline = time.monotonic() + 180
+        # a wait limit, not a speed target: the loop ends as soon as the renders are done
+        # (seconds on an idle machine); 180 s ran out with the CPUs shared three ways
+        deadline = time.monotonic() + 600
         while (_pending_renders(db) or not all(v.exists() for v in videos)) \
                 and time.monotonic() < deadline:
             time.sleep(0.5)
