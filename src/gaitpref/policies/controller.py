@@ -109,7 +109,7 @@ class ControllerConfig:
     # way). Trot: with the nose-down crouch, 16 N per m/s brings -0.5 m/s / -0.3 rad into
     # tolerance on seeds 0-2
     # Bound 11.0 (was 9.81): its one fall in seeds 0-29 (v=-0.25 p=-0.15, seed 10) gone, none
-    # in seeds 0-59, worst statistic margins velocity 0.055, agreement 0.086, yaw 0.028
+    # in seeds 0-59 (0-29 on an AMD EPYC), worst statistic margins velocity 0.055, agreement 0.086, yaw 0.028
     # (`tools/contract_margins.py 0-59 bound --statistic`). Swing height 0.027 did as well on
     # the contract but flipped a study cell's gait (excited, seed 2: the trot outscored the
     # forward bound); the backward drive leaves forward bounds as they were
