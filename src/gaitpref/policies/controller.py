@@ -122,7 +122,7 @@ class ControllerConfig:
     sway: float | tuple[float, float, float] = (0.0, 0.494, 0.561)
     # taken off sway in full at +0.5 m/s forward (scaled by forward speed). Pace 0.044: at +0.5
     # m/s level it fell in 2-3 of 60 seeds on an AMD EPYC (none on the machine it was tuned on),
-    # spinning off its heading first; 0.45 sway there took falls to 0 of 120 seeds, while 0.45
+    # spinning off its heading first; 0.45 sway there took falls to 0 of 60 seeds, while 0.45
     # at every speed cost the backward nose-up row its speed (margin 0.043 -> 0.000)
     sway_drop_at_max_forward_speed: float | tuple[float, float, float] = (0.0, 0.044, 0.0)
     sway_lead: float | tuple[float, float, float] = (0.25, 0.369, 0.25)  # cycles of anticipation: the body needs time to get there
