@@ -19,7 +19,7 @@ from gaitpref.policies import leg_ik
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.task.gaits import PATTERNS, gait_phase
-from gaitpref.task.omega import GAITS
+from gaitpref.task.omega import GAITS, UPPER
 
 _PATTERN_LIST = [PATTERNS[g] for g in GAITS]
 _CYCLE = np.array([p.cycle_s for p in _PATTERN_LIST])
@@ -207,7 +207,8 @@ class GaitController:
 
         # phase of each leg in the commanded gait
         cycle = _CYCLE[gait]
-        stance_ratio = _STANCE[gait] - g("duty_drop_at_max_speed") * np.abs(v_cmd) / 0.5
+        speed_fraction = v_cmd / UPPER[0]  # of the task space's top speed: the speed-scaled settings' unit
+        stance_ratio = _STANCE[gait] - g("duty_drop_at_max_speed") * np.abs(speed_fraction)
         phase = gait_phase(t, gait, g("lead_s"))
         leg_phase = np.mod(phase[:, None] + _OFFSETS[gait], 1.0)  # (N, 4)
         in_stance = leg_phase < stance_ratio[:, None]
@@ -243,7 +244,7 @@ class GaitController:
         y = ((g("lateral_feedback") * v_lat)[:, None] + robot.SIDE * (robot.FOOT_OUTBOARD + g("stance_width")[:, None])
              + y_turn)
         support = self._support_centroid(phase + g("sway_lead"), gait, stance_ratio)  # (N, 2)
-        sway = ((g("sway") - g("sway_drop_at_max_forward_speed") * np.clip(v_cmd, 0.0, None) / 0.5) * ramp)[:, None]
+        sway = ((g("sway") - g("sway_drop_at_max_forward_speed") * np.clip(speed_fraction, 0.0, None)) * ramp)[:, None]
         x = x - sway * support[:, 0:1]
         y = y - sway * support[:, 1:2]
 
