@@ -82,7 +82,17 @@ def test_exported_json_holds_the_robot_figures(net_checkpoint, tmp_path):
     result = export_pupper(path, tmp_path / "out")
     doc = json.loads(result.files["trot"].read_text())
     assert doc["in_shape"] == [None, 144] and doc["observation_history"] == 4 and doc["use_imu"] is True
-    assert doc["kp"] == 5.0 and doc["kd"] == 0.25 and doc["action_scale"] == 0.75  # scalars
+    # the checkpoint's action space for each gait: scalar gains, a 12-array scale, as the loader reads them
+    from gaitpref.deploy.policy_json import load_policy
+    from gaitpref.policies.action_space import ACTION_SPACES
+
+    for gait in GAITS:
+        gait_doc = json.loads(result.files[gait].read_text())
+        space = ACTION_SPACES[gait]
+        assert gait_doc["kp"] == space.kp and gait_doc["kd"] == space.kd
+        assert gait_doc["action_scale"] == list(space.scale)
+        np.testing.assert_array_equal(load_policy(gait_doc).action_scales, space.scale)
+    assert ACTION_SPACES["trot"].scale != ACTION_SPACES["bound"].scale  # really per policy
     lower, upper = robot.joint_limits()
     np.testing.assert_allclose(doc["default_joint_pos"], robot.DEFAULT_POSE)
     np.testing.assert_allclose(doc["joint_lower_limits"], lower)

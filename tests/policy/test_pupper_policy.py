@@ -7,6 +7,7 @@ import torch
 
 from gaitpref.errors import ConfigError
 from gaitpref.policies import pupper
+from gaitpref.policies.action_space import ACTION_SPACES
 from gaitpref.robot import model as robot
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 from gaitpref.sim import kinematics as kin
@@ -65,7 +66,12 @@ def test_policy_output_is_tanh_scaled_clamped_and_history_resets_per_episode():
     obs = {**_observation(), "time": np.zeros(2)}
     targets = policy.act(obs, omega)
     lower, upper = robot.joint_limits()
-    np.testing.assert_allclose(targets, np.tile(np.clip(robot.DEFAULT_POSE + 0.75, lower, upper), (2, 1)), atol=1e-6)
+    trot_scale = np.array(ACTION_SPACES["trot"].scale)  # the gait's own action space
+    np.testing.assert_allclose(targets, np.tile(np.clip(robot.DEFAULT_POSE + trot_scale, lower, upper), (2, 1)), atol=1e-6)
+    bound = policy.act({**obs, "time": np.zeros(2)}, np.array([[0.2, 0.0, 0, 0, 1]] * 2))
+    np.testing.assert_allclose(bound[0], np.clip(robot.DEFAULT_POSE + np.array(ACTION_SPACES["bound"].scale), lower, upper),
+                               atol=1e-6)
+    policy.act(obs, omega)
     policy.act({**obs, "time": np.full(2, 0.02)}, omega)
     assert np.abs(policy._history[:, 0, 24:]).min() == pytest.approx(1.0, abs=1e-6)  # last u seen
     policy.act({**obs, "time": np.array([0.0, 0.04])}, omega)  # robot 0 starts a new episode
@@ -77,6 +83,7 @@ def test_checkpoint_round_trip_and_rollouts(tmp_path):
     net = pupper.PupperNet(history=3, hidden=(16, 8))
     pupper.save_pupper_checkpoint(tmp_path / "p.pt", net, {"train_steps": 5})
     loaded = pupper.PupperPolicy.load(tmp_path / "p.pt")
+    assert loaded.spaces == ACTION_SPACES  # the action spaces travel with the weights
     x = torch.randn(4, net.input_dim)
     assert torch.equal(loaded.net(x), net(x))
     omegas = [Omega.make(0.25, 0.0, "trot"), Omega.make(0.0, 0.15, "bound")]

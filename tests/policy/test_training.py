@@ -136,3 +136,38 @@ def test_ppo_starts_from_the_student_and_resumes(trained_checkpoint, tmp_path):
         assert resumed.steps == 320
     finally:
         resumed.close()
+
+
+def test_a_robot_that_does_not_reset_sees_exactly_its_own_last_frames(tiny_config):
+    """While its neighbours reset, robot 0's history is its own last H frames, newest first,
+    each pushed once: its IMU one step late (lagged robot), its joints and last action now."""
+    from gaitpref.policies import pupper
+
+    cfg = tiny_config.replace(env=EnvSettings(push_interval_s=0.0, obs_noise=0.0, imu_latency_p=1.0,
+                                              randomisation=Randomisation(), omega_resample_s=0.0))
+    env = PupperTrainEnv(cfg)
+    h = cfg.policy.history
+    rng = np.random.default_rng(3)
+    try:
+        imu = lambda: np.concatenate([env._obs["base_ang_vel"][0], env._obs["gravity"][0]])  # noqa: E731
+        # the first frame, pushed at the start: the start's IMU (not lagged onto anything), no last action
+        start = {key: value[:1] for key, value in env._obs.items()}
+        previous_imu, expected = imu(), [pupper.robot_frames(start, env.omega[:1], np.zeros((1, 12)))[0]]
+        resets = 0
+        for k in range(12):
+            if k % 3 == 1:  # the neighbours' episodes end at this step: the env resets them
+                env.env.steps[1:] = env.env.max_steps - 1
+            u = rng.uniform(-0.3, 0.3, (8, 12))
+            _, terminated, truncated, _ = env.step_u(u)
+            assert not (terminated[0] or truncated[0])
+            resets += int((terminated | truncated)[1:].sum())
+            obs = {key: value[:1] for key, value in env._obs.items()}
+            lagged = {**obs, "base_ang_vel": previous_imu[None, :3], "gravity": previous_imu[None, 3:]}
+            expected.insert(0, pupper.robot_frames(lagged, env.omega[:1], u[:1])[0])
+            previous_imu = imu()
+            got = env.frames[0]
+            want = np.array((expected + [pupper.empty_history(1, h)[0, 0]] * h)[:h])
+            np.testing.assert_allclose(got, want, atol=1e-12)
+        assert resets >= 3 * 7
+    finally:
+        env.close()

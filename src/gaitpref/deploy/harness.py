@@ -63,8 +63,8 @@ _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _QPOS = slice(1, 1 + 19)  # FULLPHYSICS: time, qpos (19), qvel (18)
 _QVEL = slice(20, 20 + 18)
 TORQUE_LIMIT = 3.0  # N m, effort_max (components.xacro) and the model's forcerange
-BOARD_KP_MAX = 10.0  # components.xacro kp_max
-BOARD_KD_MAX = 1.0  # components.xacro kd_max
+BOARD_KP_MAX = robot.BOARD_KP_MAX  # components.xacro kp_max
+BOARD_KD_MAX = robot.BOARD_KD_MAX  # components.xacro kd_max
 BOARD_SOFT_MARGIN = 0.1  # rad: components.xacro position_min/max vs the model's joint ranges
 
 

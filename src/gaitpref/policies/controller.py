@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitpref.policies import leg_ik
+from gaitpref.policies import action_space, leg_ik
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.task.gaits import PATTERNS, gait_phase
@@ -162,8 +162,13 @@ def _per_gait(value, gait: np.ndarray) -> np.ndarray:
 class GaitController:
     name = "controller"
 
-    def __init__(self, config: ControllerConfig = ControllerConfig()):
+    def __init__(self, config: ControllerConfig = ControllerConfig(), through_action_space: bool = True):
+        """`through_action_space`: send the targets as the robot mapping of its gait's policy
+        carries them (gaitpref.policies.action_space), so that what the controller does is what
+        a policy in that action space could do; off only to measure the raw targets."""
         self.config = config
+        self.through_action_space = through_action_space
+        self.lower, self.upper = robot.joint_limits()
         self._speed_i: np.ndarray | None = None
         self._pitch_i: np.ndarray | None = None
         self._prev_joints: np.ndarray | None = None
@@ -310,7 +315,10 @@ class GaitController:
         joint_speed = (joints - self._prev_joints) / dt
         self._prev_joints = joints.copy()
         feedforward = g("velocity_feedforward")[:, None] * robot.KD / robot.KP * joint_speed
-        return joints + offsets.reshape(n, 12) + feedforward
+        targets = joints + offsets.reshape(n, 12) + feedforward
+        if self.through_action_space:
+            targets = action_space.through(targets, gait, self.lower, self.upper)
+        return targets
 
     @staticmethod
     def _support_centroid(phase: np.ndarray, gait: np.ndarray, stance_ratio: np.ndarray) -> np.ndarray:

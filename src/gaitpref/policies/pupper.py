@@ -8,7 +8,8 @@ a 36-float frame
     joint angles - default pose (12) | last action u (12)
 
 stacks the newest H frames first (36 H floats), runs a dense network whose last layer is tanh,
-and sends joint targets clamp(default + 0.75 u, lower, upper) to servos of kp 5, kd 0.25.
+and sends joint targets clamp(default + scale u, lower, upper) with the policy's own per-joint
+scale and gains (gaitpref.policies.action_space; the published policy's are 0.75, kp 5, kd 0.25).
 omega reaches it through the robot's channels: velocity as `/cmd_vel` linear x, pitch p as the
 `/cmd_pose` orientation that rotates about body +y by -p (so the desired-up slot holds
 (sin p, 0, cos p); + p = nose up), and the gait as which of three controllers runs.
@@ -29,6 +30,8 @@ import torch
 from torch import nn
 
 from gaitpref.errors import ConfigError
+from gaitpref.policies import action_space
+from gaitpref.policies.action_space import ACTION_SPACES, ActionSpace
 from gaitpref.robot import model as robot
 
 FRAME = 36
@@ -76,8 +79,8 @@ def network_input(history: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return np.concatenate([history.reshape(len(history), -1), gait_one_hot(omega)], axis=1).astype(np.float32)
 
 
-def joint_targets(u: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    return np.clip(robot.DEFAULT_POSE + robot.ACTION_SCALE * u, lower, upper)
+def gait_index(omega: np.ndarray) -> np.ndarray:
+    return np.argmax(np.atleast_2d(np.asarray(omega, dtype=np.float64))[:, 2:5], axis=1)
 
 
 _ACTIVATIONS = {"elu": nn.ELU, "tanh": nn.Tanh, "relu": nn.ReLU}
@@ -132,13 +135,14 @@ class PupperNet(nn.Module):
 
 class PupperPolicy:
     """The `Policy` interface over a PupperNet: frames built as the robot builds them, its
-    history, targets default + 0.75 u clamped to the joint ranges. New episodes (time 0) start
-    from the robot's initial buffer and a zero last action."""
+    history, targets through each gait's action space (the one it was trained in). New
+    episodes (time 0) start from the robot's initial buffer and a zero last action."""
 
     name = "learned"
 
-    def __init__(self, net: PupperNet):
+    def __init__(self, net: PupperNet, spaces: dict[str, ActionSpace] = ACTION_SPACES):
         self.net = net.eval()
+        self.spaces = dict(spaces)
         self.lower, self.upper = robot.joint_limits()
         self._history: np.ndarray | None = None
         self._last_u: np.ndarray | None = None
@@ -159,11 +163,13 @@ class PupperPolicy:
         return u
 
     def act(self, observation: dict[str, np.ndarray], omega: np.ndarray) -> np.ndarray:
-        return joint_targets(self.raw_action(observation, omega), self.lower, self.upper)
+        return action_space.targets(self.raw_action(observation, omega), gait_index(omega),
+                                    self.lower, self.upper, self.spaces)
 
     @classmethod
     def load(cls, path) -> "PupperPolicy":
-        return cls(net_from_checkpoint(load_pupper_checkpoint(path)))
+        payload = load_pupper_checkpoint(path)
+        return cls(net_from_checkpoint(payload), action_spaces_from_checkpoint(payload))
 
     @classmethod
     def load_default(cls) -> "PupperPolicy":
@@ -188,13 +194,16 @@ def default_checkpoint_path():
 CHECKPOINT_FORMAT = "gaitpref-pupper-policy/1"
 
 
-def save_pupper_checkpoint(path, net: PupperNet, meta: dict, train_state: dict | None = None) -> None:
-    """A dict: format, the net's description and weights (normalisation included), `meta`
-    (how it was made: steps, wall time, command) and, for resuming, the training state."""
+def save_pupper_checkpoint(path, net: PupperNet, meta: dict, train_state: dict | None = None,
+                           spaces: dict[str, ActionSpace] = ACTION_SPACES) -> None:
+    """A dict: format, the net's description and weights (normalisation included), each
+    gait's action space (what the net's u means), `meta` (how it was made: steps, wall time,
+    command) and, for resuming, the training state."""
     from pathlib import Path
 
     payload = {"format": CHECKPOINT_FORMAT, "net": net.describe(),
                "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
+               "action_spaces": {gait: space.to_dict() for gait, space in spaces.items()},
                "meta": dict(meta)}
     if train_state is not None:
         payload["train"] = train_state
@@ -222,6 +231,19 @@ def load_pupper_checkpoint(path) -> dict:
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise ConfigError(f"checkpoint {str(path)!r} is not a {CHECKPOINT_FORMAT} checkpoint")
     return payload
+
+
+def action_spaces_from_checkpoint(payload: dict) -> dict[str, ActionSpace]:
+    """Each gait's action space as the checkpoint declares it; checkpoints from before the
+    declaration were trained through the published policy's 0.75 (action_space.LEGACY)."""
+    from gaitpref.task.omega import GAITS
+
+    declared = payload.get("action_spaces")
+    if declared is None:
+        return {gait: action_space.LEGACY for gait in GAITS}
+    if not isinstance(declared, dict) or set(declared) != set(GAITS):
+        raise ConfigError(f"checkpoint's action_spaces must name the gaits {', '.join(GAITS)}")
+    return {gait: ActionSpace.from_dict(declared[gait], f"checkpoint's {gait} action space") for gait in GAITS}
 
 
 def net_from_checkpoint(payload: dict) -> PupperNet:

@@ -30,7 +30,12 @@ SUBSTEPS = round(CONTROL_DT / PHYSICS_DT)
 KP = 5.0  # N m / rad, the policy JSON's kp
 KD = 0.25  # N m s / rad, the policy JSON's kd (an actuator bias term, not joint damping)
 TORQUE_LIMIT = 3.0  # N m
-ACTION_SCALE = 0.75  # rad per unit of the robot policy's tanh output
+# the published policy's action scale (rad per unit of its tanh output); each policy declares
+# its own (gaitpref.policies.action_space)
+LEGACY_ACTION_SCALE = 0.75
+# the motor board clamps the gains it is sent to these (pupper-v3.md section 1, components.xacro)
+BOARD_KP_MAX = 10.0
+BOARD_KD_MAX = 1.0
 
 # +1 for left legs, -1 for right legs (left joints _1 and _3 are mirrored)
 SIDE = np.array([-1.0, 1.0, -1.0, 1.0])

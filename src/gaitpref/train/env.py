@@ -10,7 +10,8 @@ PupperVecEnv, seen as the robot sees it.
 - The critic also reads privileged state: forward and lateral velocity, pitch, roll, height,
   foot contacts, the tracking errors and the commanded gait's clock (sin, cos).
 - Actions are pre-tanh network outputs z: u = tanh(z) and the joint targets are
-  clamp(default + 0.75 u) as on the robot.
+  clamp(default + scale u, lower, upper) as on the robot, with each gait's action space
+  (gaitpref.policies.action_space; `spaces`, the ones the run's checkpoint declares).
 - omega is drawn per episode (velocity and pitch uniform in bounds or, for `grid_fraction`
   of draws, from the evaluation grid's values; the gait by `gait_odds`, one-hot) and its
   velocity and pitch again mid-episode (every `omega_resample_s` on average).
@@ -32,7 +33,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from gaitpref.policies import pupper
+from gaitpref.policies import action_space, pupper
+from gaitpref.policies.action_space import ACTION_SPACES, ActionSpace
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
@@ -101,8 +103,10 @@ class GaitWindow:
 
 
 class PupperTrainEnv(_RslVecEnv):
-    def __init__(self, config: TrainConfig, seed: int | None = None):
+    def __init__(self, config: TrainConfig, seed: int | None = None,
+                 spaces: dict[str, ActionSpace] = ACTION_SPACES):
         self.config = config
+        self.spaces = dict(spaces)
         e = config.env
         seed = config.seed if seed is None else seed
         weights = dataclasses.replace(RewardWeights(), gait=0.0)  # the gait term is windowed here
@@ -129,6 +133,7 @@ class PupperTrainEnv(_RslVecEnv):
         self.window = GaitWindow(n, int(round(e.gait_window_s / robot.CONTROL_DT)))
         self._teacher = None
         self._start_episodes(np.arange(n))
+        self._push_frames()
         self.episode_length_buf = torch.zeros(n, dtype=torch.long)
         self.stats = EpisodeStats()
 
@@ -154,16 +159,17 @@ class PupperTrainEnv(_RslVecEnv):
     # observations -----------------------------------------------------------------------------
     def _start_episodes(self, ids: np.ndarray) -> None:
         """Robots `ids` begin an episode (the env reset them): the robot's initial buffer, a
-        zero last action, and this episode's IMU latency."""
+        zero last action, and this episode's IMU latency (its first frame is not lagged onto
+        the last episode's). Their first frame is pushed with everyone's (`_push_frames`)."""
         self.frames[ids] = pupper.empty_history(len(ids), self.history)
         self.last_u[ids] = 0.0
         self.imu_lagged[ids] = self._rng.random(len(ids)) < self.config.env.imu_latency_p
         self._prev_imu[ids] = np.concatenate([self._obs["base_ang_vel"][ids], self._obs["gravity"][ids]], axis=1)
         self.window.reset(ids)
-        self._push_frames()
 
     def _push_frames(self) -> None:
-        """The newest frame, as the robot would measure it, onto each robot's history."""
+        """The newest frame, as the robot would measure it, onto each robot's history: once
+        per control step for every robot (the robot pushes one frame per inference)."""
         obs, n = self._obs, self.num_envs
         imu_now = np.concatenate([obs["base_ang_vel"], obs["gravity"]], axis=1)
         imu = np.where(self.imu_lagged[:, None], self._prev_imu, imu_now)
@@ -210,16 +216,18 @@ class PupperTrainEnv(_RslVecEnv):
             self._teacher = GaitController()
         return self._teacher.act(self._obs, self.omega)
 
-    @staticmethod
-    def targets_to_u(targets: np.ndarray, limit: float = 0.98) -> np.ndarray:
-        """The robot-format action u whose target default + 0.75 u is `targets` (clipped)."""
-        return np.clip((targets - robot.DEFAULT_POSE) / robot.ACTION_SCALE, -limit, limit)
+    def gait_index(self) -> np.ndarray:
+        return np.argmax(self.omega[:, 2:5], axis=1)
+
+    def targets_to_u(self, targets: np.ndarray) -> np.ndarray:
+        """The robot-format action u whose mapped target is nearest `targets` (each robot's gait's action space)."""
+        return action_space.to_u(targets, self.gait_index(), self.lower, self.upper, self.spaces)
 
     # step -------------------------------------------------------------------------------------
     def step_u(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
         """Apply raw actions u in (-1, 1) (N, 12); returns total reward, terminated, truncated
         and the env's info. The observation and histories advance."""
-        targets = pupper.joint_targets(u, self.lower, self.upper)
+        targets = action_space.targets(u, self.gait_index(), self.lower, self.upper, self.spaces)
         obs, _, terminated, truncated, info = self.env.step(targets)
         e = self.config.env
         feats = info["features"]
@@ -247,9 +255,9 @@ class PupperTrainEnv(_RslVecEnv):
             self.omega[ids] = self.sample_omega(len(ids))
             self.env.set_omega(self.omega[ids], ids)
         self._resample_mid_episode()
-        self._push_frames()
         if len(ids):
             self._start_episodes(ids)
+        self._push_frames()
         self.episode_length_buf = torch.from_numpy(self.env.steps.copy())
         return total * e.reward_scale, terminated, truncated, info
 

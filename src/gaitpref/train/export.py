@@ -18,8 +18,9 @@ computes, that first layer then sums terms of size |mu / sigma| |W0| that cancel
 net (the DAgger student) ran 1.2-1.7e-5 from PyTorch that way against 1e-5 asked; with its own
 normalising layer the float32 forward stays within a few 1e-6 (the diagonal layer costs 36 H
 squared multiply-adds, nothing at 52 Hz). Computed in float64, written as float32 values.
-Beside the layers each JSON holds the robot figures the controller reads (scalar kp 5.0, kd
-0.25, action_scale 0.75, default_joint_pos, joint_lower_limits / joint_upper_limits = the
+Beside the layers each JSON holds the robot figures the controller reads (the gait's action
+space as the checkpoint declares it, gaitpref.policies.action_space: scalar kp and kd, a
+12-array action_scale; default_joint_pos, joint_lower_limits / joint_upper_limits = the
 model's ranges, observation_history H, use_imu true) and, under "gaitpref", metadata the robot
 ignores.
 
@@ -39,8 +40,9 @@ import torch
 from gaitpref.deploy import commands
 from gaitpref.deploy.policy_json import ControllerParams, load_policy
 from gaitpref.errors import ConfigError
-from gaitpref.policies.pupper import (FRAME, GAIT_INPUTS, PupperNet, load_pupper_checkpoint,
-                                      net_from_checkpoint)
+from gaitpref.policies.action_space import ActionSpace
+from gaitpref.policies.pupper import (FRAME, GAIT_INPUTS, PupperNet, action_spaces_from_checkpoint,
+                                      load_pupper_checkpoint, net_from_checkpoint)
 from gaitpref.robot import model as robot
 from gaitpref.task.omega import GAITS
 
@@ -74,15 +76,15 @@ def folded_layers(net: PupperNet, gait: str) -> list[dict]:
     return layers
 
 
-def policy_json(net: PupperNet, gait: str, meta: dict | None = None, source: str = "") -> dict:
+def policy_json(net: PupperNet, gait: str, space: ActionSpace, meta: dict | None = None, source: str = "") -> dict:
     lower, upper = robot.joint_limits()
     meta = dict(meta or {})
     return {
         "in_shape": [None, FRAME * net.history],
         "layers": folded_layers(net, gait),
-        "kp": robot.KP,
-        "kd": robot.KD,
-        "action_scale": robot.ACTION_SCALE,
+        "kp": float(space.kp),
+        "kd": float(space.kd),
+        "action_scale": [float(s) for s in space.scale],
         "default_joint_pos": [float(v) for v in robot.DEFAULT_POSE],
         "joint_lower_limits": [float(v) for v in lower],
         "joint_upper_limits": [float(v) for v in upper],
@@ -126,13 +128,14 @@ def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS, payl
     first does not read it twice)."""
     payload = payload if payload is not None else load_pupper_checkpoint(checkpoint)
     net = net_from_checkpoint(payload)
+    spaces = action_spaces_from_checkpoint(payload)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {str(out)!r} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
     files, diffs = {}, {}
     for gait in gaits:
-        model = policy_json(net, gait, payload.get("meta"), str(checkpoint))
+        model = policy_json(net, gait, spaces[gait], payload.get("meta"), str(checkpoint))
         model = json.loads(json.dumps(model))  # check exactly what is written
         diffs[gait] = max_difference(net, gait, model)
         path = out / commands.policy_file(gait)
@@ -232,9 +235,9 @@ def readme(gaits, meta: dict, checkpoint: str, history: int) -> str:
         *(f"| {g} | `{f}` | `{n}` |" for g, f, n in zip(gaits, files, names)),
         "",
         f"Each file is the RTNeural JSON the robot's `neural_controller` loads unmodified: {FRAME * history} "
-        f"inputs ({history} frames of 36, newest first), dense layers, tanh output, scalar kp 5.0 / kd 0.25, "
-        "action_scale 0.75, the default pose and joint limits. Each passed the loader's checks and matched "
-        "PyTorch in gaitpref's harness.",
+        f"inputs ({history} frames of 36, newest first), dense layers, tanh output, its gait's scalar kp and "
+        "kd and 12-array action_scale (the action space it was trained in), the default pose and joint "
+        "limits. Each passed the loader's checks and matched PyTorch in gaitpref's harness.",
         "",
         "## Install (on the robot, in the pupperv3-monorepo ros2_ws)",
         "",
