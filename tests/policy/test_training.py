@@ -85,16 +85,18 @@ def test_noise_and_imu_latency_reach_the_actor_only():
 
 def test_dagger_student_learns_the_teachers_actions(tiny_config, tmp_path):
     cfg = tiny_config.replace(total_steps=8 * 8 * 12, dagger=tiny_config.dagger.__class__(
-        steps_per_iteration=8, buffer_size=2048, batch_size=128, epochs=10))
+        steps_per_iteration=8, buffer_size=2048, batch_size=128, epochs=10, normalise_after_iterations=1))
     trainer = make_trainer(cfg, tmp_path, progress=False)
     try:
-        first = trainer.collect()
-        trainer.fit()
         figures = trainer.learn()
         assert trainer.iteration == 12 and all(math.isfinite(v) for v in figures.values())
-        # fitting drives the error to the teacher's labels down from the untrained net's
-        assert figures["loss"] < 0.5 * first["student_mse"]
-        assert trainer.beta() < 1.0
+        # fitting explains most of the teacher's labels (in u, the robot's action) on the
+        # aggregated states: their mean square error is well under the labels' variance
+        x, y = (torch.from_numpy(a[:trainer.size]) for a in (trainer.inputs, trainer.labels))
+        with torch.no_grad():
+            mse = float(torch.mean((trainer.net(x) - y) ** 2))
+        assert trainer.size > 300 and mse < 0.5 * float(torch.var(y, dim=0).mean())
+        assert trainer.beta() < 1.0 and trainer.learning_rate() < cfg.dagger.learning_rate
     finally:
         trainer.close()
     for name in ("latest.pt", "policy.pt", "config.json"):

@@ -72,11 +72,21 @@ class DaggerSettings:
     beta_start: float = 1.0  # chance / share of the teacher driving, decaying linearly
     beta_end: float = 0.0
     beta_decay_iterations: int = 40
-    buffer_size: int = 400_000  # samples kept (oldest dropped)
+    # samples kept: once full, each new sample replaces a random one with the chance that
+    # keeps the buffer a uniform sample of everything collected (reservoir sampling), so the
+    # aggregate spans the whole run, not its newest iterations
+    buffer_size: int = 400_000
+    store_every: int = 1  # keep every k-th control step's samples (consecutive steps are near copies)
     epochs: float = 1.0  # passes over the buffer's size in samples, per iteration
+    max_batches: int = 0  # at most this many batches an iteration (0: no cap): SGD on a full buffer outgrew collecting
     batch_size: int = 2048
     learning_rate: float = 1e-3
+    learning_rate_end: float = 1e-4  # cosine decay to this over the run's iterations
     weight_decay: float = 0.0
+    # iterations collected (teacher-driven at beta_start = 1) before the input normalisation is
+    # set from their settled samples and fitting starts: the start-up second alone gives
+    # spreads 1.1-1.8x narrower than walking does
+    normalise_after_iterations: int = 4
 
 
 @dataclass(frozen=True)
@@ -98,6 +108,9 @@ class TrainConfig:
     num_envs: int = 256
     seed: int = 0
     save_interval: int = 50  # iterations between checkpoints
+    # iterations between the contract's figures in the robot harness (nominal, seed 0, each
+    # gait's envelope grid), written to the run's log.jsonl; 0: never
+    eval_interval: int = 0
     torch_threads: int = 1
     env: EnvSettings = field(default_factory=EnvSettings)
     ppo: PPOSettings = field(default_factory=PPOSettings)
@@ -141,6 +154,8 @@ class TrainConfig:
             raise ConfigError(f"num_envs must be >= 1, got {self.num_envs}")
         if self.total_steps < 1:
             raise ConfigError(f"total_steps must be >= 1, got {self.total_steps}")
+        if self.save_interval < 1 or self.eval_interval < 0:
+            raise ConfigError("save_interval must be >= 1 and eval_interval >= 0")
         if self.ppo.num_mini_batches < 1 or (self.num_envs * self.ppo.num_steps_per_env) % self.ppo.num_mini_batches:
             raise ConfigError("num_envs x num_steps_per_env must divide into num_mini_batches")
         self.env.randomisation.validate("env.randomisation")
@@ -156,6 +171,10 @@ class TrainConfig:
             raise ConfigError("dagger: betas must be in [0, 1] and buffer_size >= batch_size")
         if d.mixing not in ("step", "robot"):
             raise ConfigError(f"dagger.mixing must be step or robot, got {d.mixing!r}")
+        if d.store_every < 1 or d.normalise_after_iterations < 0:
+            raise ConfigError("dagger: store_every must be >= 1 and normalise_after_iterations >= 0")
+        if not 0 < d.learning_rate_end <= d.learning_rate:
+            raise ConfigError(f"dagger: learning_rate_end must be in (0, learning_rate], got {d.learning_rate_end}")
         return self
 
 

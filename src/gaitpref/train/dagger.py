@@ -4,13 +4,19 @@ Each iteration, every robot takes `steps_per_iteration` control steps, each step
 the teacher with probability beta (or, with `mixing = "robot"`, a share beta of robots for
 the whole iteration; beta decays linearly from beta_start to beta_end) (gaitpref.policies.controller, which sees the true state and its own clock),
 the rest by the student (gaitpref.policies.pupper.PupperNet, which sees only the robot's
-observation history). At every visited state the teacher's action, as the robot's action
-u = (target - default) / 0.75, is the label; the student is fitted to all labels collected
-so far (a buffer of the newest `buffer_size`) by mean squared error on u with Adam. The
-student therefore learns from the states it reaches itself (Ross et al., 2011), including
-the ones it drifts into.
+observation history). At every visited state the teacher's action, as the robot's action u
+in the gait's action space (gaitpref.policies.action_space), is the label; the student is
+fitted to the labels aggregated so far (a reservoir sample of `buffer_size`) with Adam, its
+learning rate decaying by a cosine to `learning_rate_end`. The loss is the Huber loss between
+the net's pre-tanh output z and atanh(u): on u itself a saturated label (|u| near 1) has
+almost no gradient (d tanh / dz = 1 - u^2). The student therefore learns from the states it
+reaches itself (Ross et al., 2011), including the ones it drifts into.
 
-The input normalisation is fixed after the first iteration (from its data).
+Samples from the first `ramp_s` of an episode are not kept: the teacher ramps its command in
+over that time since the reset, which no robot observation shows. The input normalisation is
+set once, after `normalise_after_iterations` teacher-driven iterations, from their samples
+(walking, not the start-up); fitting starts then. The buffer is not saved in checkpoints (it
+holds gigabytes): a resumed run aggregates anew from the resumed student.
 Run directory as gaitpref.train.runner's: latest.pt, model_<iter>.pt, policy.pt,
 config.json, tb/.
 """
@@ -25,7 +31,10 @@ import numpy as np
 import torch
 
 from gaitpref.errors import ConfigError
-from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint, save_pupper_checkpoint
+from gaitpref.policies.action_space import U_LIMIT
+from gaitpref.policies.action_space import ACTION_SPACES
+from gaitpref.policies.pupper import (PupperNet, action_spaces_from_checkpoint, load_pupper_checkpoint,
+                                      net_from_checkpoint, save_pupper_checkpoint)
 from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
@@ -60,13 +69,18 @@ class DaggerTrainer(RunCheckpoints):
                                           weight_decay=config.dagger.weight_decay)
         if payload is not None and "optimizer" in payload["train"]:
             self.optimizer.load_state_dict(payload["train"]["optimizer"])
-        self.env = PupperTrainEnv(config, seed=config.seed + self.iteration)
+        # a resumed run keeps the action spaces its checkpoint was trained in
+        self.spaces = action_spaces_from_checkpoint(payload) if payload is not None else ACTION_SPACES
+        self.env = PupperTrainEnv(config, seed=config.seed + self.iteration, spaces=self.spaces)
         d = config.dagger
         self.inputs = np.zeros((d.buffer_size, self.net.input_dim), dtype=np.float32)
         self.labels = np.zeros((d.buffer_size, 12), dtype=np.float32)
         self.size = 0
-        self.head = 0
+        self.seen = 0
         self._rng = np.random.default_rng(config.seed + 7)
+        from gaitpref.policies.controller import ControllerConfig
+
+        self.ramp_s = ControllerConfig().ramp_s
 
     def beta(self) -> float:
         d = self.config.dagger
@@ -75,12 +89,17 @@ class DaggerTrainer(RunCheckpoints):
 
     # data -------------------------------------------------------------------------------------
     def _store(self, x: np.ndarray, y: np.ndarray) -> None:
-        n, cap = len(x), len(self.inputs)
-        idx = (self.head + np.arange(n)) % cap
-        self.inputs[idx] = x
-        self.labels[idx] = y
-        self.head = (self.head + n) % cap
-        self.size = min(self.size + n, cap)
+        """Reservoir sampling (Vitter's algorithm R): the buffer stays a uniform sample of all
+        samples seen. Sample k (0-based) fills a free slot, or replaces a random slot with
+        chance cap / (k + 1)."""
+        cap = len(self.inputs)
+        k = self.seen + np.arange(len(x))
+        slot = np.where(k < cap, k, self._rng.integers(0, np.maximum(k + 1, 1)))
+        keep = slot < cap
+        self.inputs[slot[keep]] = x[keep]
+        self.labels[slot[keep]] = y[keep]
+        self.seen += len(x)
+        self.size = min(self.seen, cap)
 
     def collect(self) -> dict[str, float]:
         env, n = self.env, self.env.num_envs
@@ -88,7 +107,8 @@ class DaggerTrainer(RunCheckpoints):
         teacher_driven = self._rng.random(n) < beta
         disagreement = driven = 0.0
         steps = self.config.dagger.steps_per_iteration
-        for _ in range(steps):
+        every = self.config.dagger.store_every
+        for k in range(steps):
             if per_step:
                 teacher_driven = self._rng.random(n) < beta
             driven += float(teacher_driven.mean())
@@ -97,7 +117,9 @@ class DaggerTrainer(RunCheckpoints):
             with torch.no_grad():
                 student = self.net(torch.from_numpy(x)).numpy().astype(np.float64)
             disagreement += float(np.mean((student - label) ** 2))
-            self._store(x, label.astype(np.float32))
+            if (self.iteration * steps + k) % every == 0:
+                observable = env._obs["time"] >= self.ramp_s
+                self._store(x[observable], label[observable].astype(np.float32))
             env.step_u(np.where(teacher_driven[:, None], label, student))
         return {"beta": driven / steps, "student_mse": disagreement / steps}
 
@@ -108,18 +130,31 @@ class DaggerTrainer(RunCheckpoints):
             self.net.obs_std.copy_(data.std(dim=0))
         self.normalised = True
 
-    def fit(self) -> float:
+    def learning_rate(self) -> float:
         d = self.config.dagger
+        progress = min(1.0, self.iteration / max(self.config.iterations, 1))
+        return d.learning_rate_end + (d.learning_rate - d.learning_rate_end) * 0.5 * (1.0 + np.cos(np.pi * progress))
+
+    def fit(self) -> float:
+        """One iteration's SGD on the aggregated buffer; the mean pre-tanh Huber loss (nan
+        while the normalisation waits for walking data)."""
+        d = self.config.dagger
+        if self.size == 0 or (not self.normalised and self.iteration + 1 < d.normalise_after_iterations):
+            return float("nan")
         if not self.normalised:
             self._set_normalisation()
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate()
         self.net.train()
         batches = max(1, int(d.epochs * self.size / d.batch_size))
+        if d.max_batches:
+            batches = min(batches, d.max_batches)
         total = 0.0
         for _ in range(batches):
             idx = self._rng.integers(0, self.size, d.batch_size)
             x = torch.from_numpy(self.inputs[idx])
-            y = torch.from_numpy(self.labels[idx])
-            loss = torch.mean((self.net(x) - y) ** 2)
+            target = torch.atanh(torch.from_numpy(self.labels[idx]).clamp(-U_LIMIT, U_LIMIT))
+            loss = torch.nn.functional.huber_loss(self.net.pre_tanh(x), target, delta=1.0)
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
@@ -128,6 +163,9 @@ class DaggerTrainer(RunCheckpoints):
         return total / batches
 
     # checkpoints ------------------------------------------------------------------------------
+    def policy_net(self) -> PupperNet:
+        return self.net
+
     def meta(self) -> dict:
         return {"algorithm": "dagger", "train_steps": self.steps, "train_wall_s": round(self.wall_s, 1),
                 "train_command": self.command, "teacher": "gaitpref.policies.controller.GaitController"}
@@ -137,7 +175,7 @@ class DaggerTrainer(RunCheckpoints):
         if with_state:
             state = {"iteration": self.iteration, "steps": self.steps, "wall_s": self.wall_s,
                      "config": self.config.to_dict(), "optimizer": self.optimizer.state_dict()}
-        save_pupper_checkpoint(path, self.net, self.meta(), state)
+        save_pupper_checkpoint(path, self.net, self.meta(), state, self.spaces)
 
     # loop -------------------------------------------------------------------------------------
     def learn(self, max_seconds: float | None = None) -> dict[str, float]:
@@ -164,7 +202,9 @@ class DaggerTrainer(RunCheckpoints):
                 self.iteration += 1
                 self.wall_s += t2 - t0
                 figures.update(self.env.stats.pop(n))
-                figures.update(steps_per_s=n / (t2 - t0), collect_s=t1 - t0, fit_s=t2 - t1)
+                figures.update(steps_per_s=n / (t2 - t0), collect_s=t1 - t0, fit_s=t2 - t1,
+                               lr=self.learning_rate(), buffer=float(self.size))
+                figures = self.log_iteration(figures)
                 for k, v in figures.items():
                     writer.add_scalar(k if "/" in k else f"dagger/{k}", v, self.steps)
                 bar.update(min(n, max(0, cfg.total_steps - bar.n)))

@@ -12,9 +12,10 @@ PupperVecEnv, seen as the robot sees it.
 - Actions are pre-tanh network outputs z: u = tanh(z) and the joint targets are
   clamp(default + scale u, lower, upper) as on the robot, with each gait's action space
   (gaitpref.policies.action_space; `spaces`, the ones the run's checkpoint declares).
-- omega is drawn per episode (velocity and pitch uniform in bounds or, for `grid_fraction`
-  of draws, from the evaluation grid's values; the gait by `gait_odds`, one-hot) and its
-  velocity and pitch again mid-episode (every `omega_resample_s` on average).
+- omega is drawn per episode (the gait by `gait_odds`, one-hot; velocity and pitch uniform
+  in that gait's envelope, gaitpref.task.envelope, or, for `grid_fraction` of draws, from
+  its grid's values) and its velocity and pitch again mid-episode (every `omega_resample_s`
+  on average).
 - Reward: the env's r_omega terms (gait on the env's clock replaced by the clock-free
   `gait_window` agreement: each gait's pattern at the phase shift that best fits the feet's
   last `gait_window_s`, since the policy sees no clock), minus `fall_penalty` at a fall, plus
@@ -39,7 +40,8 @@ from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 from gaitpref.task.gaits import PATTERNS, PHASE_SHIFTS, gait_phase
-from gaitpref.task.omega import GAITS, PITCH_BOUNDS, VELOCITY_BOUNDS
+from gaitpref.task.envelope import envelope_table
+from gaitpref.task.omega import GAITS
 from gaitpref.task.reward import RewardWeights
 from gaitpref.train.config import TrainConfig
 
@@ -48,8 +50,7 @@ try:  # rsl-rl's abstract base; the adapter works without it (duck typing) in ca
 except ImportError:  # pragma: no cover
     _RslVecEnv = object
 
-GRID_VELOCITIES = np.array([-0.5, -0.25, 0.0, 0.25, 0.5])
-GRID_PITCHES = np.array([-0.3, -0.15, 0.0, 0.15, 0.3])
+GRID_STEPS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # grid values, as fractions of a gait's envelope
 PRIVILEGED_DIM = 13  # forward & lateral velocity, pitch, roll, height, contacts (4), errors (2), clock (2)
 SETTLE_STEPS = 50  # tracking statistics skip the first second of an episode
 # the robot's training observation noise, uniform +- (pupper-v3.md section 6)
@@ -138,14 +139,15 @@ class PupperTrainEnv(_RslVecEnv):
         self.stats = EpisodeStats()
 
     # omega ------------------------------------------------------------------------------------
-    def sample_omega(self, n: int) -> np.ndarray:
+    def sample_omega(self, n: int, gait: np.ndarray | None = None) -> np.ndarray:
+        """n omegas: the gait by `gait_odds` (or as given, indices), velocity and pitch within its envelope."""
         rng, frac = self._rng, self.config.env.grid_fraction
-        on_grid = rng.random(n) < frac
-        v = np.where(on_grid, rng.choice(GRID_VELOCITIES, n), rng.uniform(*VELOCITY_BOUNDS, n))
-        p = np.where(rng.random(n) < frac, rng.choice(GRID_PITCHES, n), rng.uniform(*PITCH_BOUNDS, n))
         odds = np.asarray(self.config.env.gait_odds, dtype=np.float64)
-        gait = np.eye(3)[rng.choice(3, n, p=odds / odds.sum())]
-        return np.column_stack([v, p, gait])
+        gait = rng.choice(3, n, p=odds / odds.sum()) if gait is None else np.asarray(gait)
+        reach = envelope_table()[gait]  # (n, 2): max speed, max pitch
+        fraction = [np.where(rng.random(n) < frac, rng.choice(GRID_STEPS, n), rng.uniform(-1.0, 1.0, n))
+                    for _ in range(2)]
+        return np.column_stack([fraction[0] * reach[:, 0], fraction[1] * reach[:, 1], np.eye(3)[gait]])
 
     def _resample_mid_episode(self) -> None:
         interval = self.config.env.omega_resample_s
@@ -153,7 +155,7 @@ class PupperTrainEnv(_RslVecEnv):
             return
         ids = np.flatnonzero(self._rng.random(self.num_envs) < robot.CONTROL_DT / interval)
         if len(ids):
-            self.omega[ids, :2] = self.sample_omega(len(ids))[:, :2]
+            self.omega[ids, :2] = self.sample_omega(len(ids), self.gait_index()[ids])[:, :2]
             self.env.set_omega(self.omega[ids], ids)
 
     # observations -----------------------------------------------------------------------------

@@ -1,5 +1,7 @@
-"""Evaluation of any policy on the full grid: all three gaits over velocity
-{-0.5, -0.25, 0, 0.25, 0.5} x pitch {-0.3, 0, 0.3} (45 omegas) plus random omegas, under
+"""Evaluation of any policy on each gait's envelope grid (gaitpref.task.envelope: velocity in
+five steps by pitch in three across the gait's reachable envelope, 45 omegas for the three
+gaits; trot and pace over {-0.5, -0.25, 0, 0.25, 0.5} x {-0.3, 0, 0.3}) plus random omegas
+inside the envelopes, under
 nominal conditions and with pushes and per-robot floor friction, scored like the foundation
 contract (10 s rollouts, figures after the first second, `gaitpref.rollout.summarize`).
 
@@ -18,10 +20,8 @@ import numpy as np
 
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 from gaitpref.sim.vec_env import EnvConfig, Randomisation
+from gaitpref.task.envelope import ENVELOPES
 from gaitpref.task.omega import GAITS, Omega
-
-VELOCITIES = (-0.5, -0.25, 0.0, 0.25, 0.5)
-PITCHES = (-0.3, 0.0, 0.3)
 
 CONDITIONS: dict[str, EnvConfig] = {
     "nominal": EnvConfig(episode_seconds=1e9),
@@ -34,13 +34,22 @@ CONDITIONS: dict[str, EnvConfig] = {
 
 
 def grid_omegas(gaits=GAITS) -> list[Omega]:
-    return [Omega.make(v, p, g) for g in gaits for v in VELOCITIES for p in PITCHES]
+    out = []
+    for g in gaits:
+        velocities, pitches = ENVELOPES[g].grid()
+        out += [Omega.make(v, p, g) for v in velocities for p in pitches]
+    return out
 
 
 def random_omegas(n: int, seed: int, gaits=GAITS) -> list[Omega]:
     rng = np.random.default_rng(seed)
-    return [Omega.make(float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-0.3, 0.3)),
-                       gaits[int(rng.integers(len(gaits)))]) for _ in range(n)]
+    out = []
+    for _ in range(n):
+        gait = gaits[int(rng.integers(len(gaits)))]
+        reach = ENVELOPES[gait]
+        out.append(Omega.make(float(rng.uniform(-reach.max_speed, reach.max_speed)),
+                              float(rng.uniform(-reach.max_pitch, reach.max_pitch)), gait))
+    return out
 
 
 @dataclass(frozen=True)
@@ -130,3 +139,28 @@ def final_line(results: list[Result]) -> str:
     a = aggregate(results)
     return (f"vel_err={a['vel_err']:.4f} pitch_err={a['pitch_err']:.4f} gait_match={a['gait_match']:.4f} "
             f"yaw={a['yaw']:.4f} fall_rate={a['fall_rate']:.4f}")
+
+
+def harness_figures(net, spaces, seconds: float = 10.0, seed: int = 0,
+                    conditions: Sequence[str] = ("nominal",)) -> dict[str, dict[str, float]]:
+    """The contract's figures per gait for a PupperNet as the robot would run it: exported to
+    each gait's policy JSON (its action space), loaded by the robot loader's rules and run in
+    the robot harness on the gait's envelope grid. Per gait the means, the worst cell's
+    velocity and pitch errors, agreement and margin, the largest |yaw| and the falls."""
+    from gaitpref.deploy.harness import json_runner
+    from gaitpref.deploy.policy_json import load_policy
+    from gaitpref.train.export import policy_json
+
+    policies = {g: load_policy(policy_json(net, g, spaces[g])) for g in GAITS}
+    results = evaluate(conditions=tuple(conditions), n_random=0, seconds=seconds, seeds=(seed,),
+                       runner=json_runner(policies))
+    out = {}
+    for gait in GAITS:
+        rows = [r for r in results if r.omega.gait == gait]
+        a = aggregate(rows)
+        out[gait] = {"vel_err": a["vel_err"], "pitch_err": a["pitch_err"], "gait_match": a["gait_match"],
+                     "margin": a["margin"], "yaw": a["yaw"], "falls": int(sum(r.fell for r in rows)),
+                     "worst_vel_err": max(r.vel_err for r in rows), "worst_pitch_err": max(r.pitch_err for r in rows),
+                     "worst_gait_match": min(r.gait_match for r in rows), "worst_margin": min(r.margin for r in rows),
+                     "worst_yaw": max(r.yaw for r in rows), "cells": len(rows)}
+    return out

@@ -29,7 +29,9 @@ from pathlib import Path
 import torch
 
 from gaitpref.errors import ConfigError
-from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint, save_pupper_checkpoint
+from gaitpref.policies.action_space import ACTION_SPACES
+from gaitpref.policies.pupper import (PupperNet, action_spaces_from_checkpoint, load_pupper_checkpoint,
+                                      net_from_checkpoint, save_pupper_checkpoint)
 from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
@@ -78,7 +80,10 @@ class Trainer(RunCheckpoints):
         self.config = config.validate()
         torch.manual_seed(config.seed)
         torch.set_num_threads(max(1, config.torch_threads))
-        self.env = PupperTrainEnv(config, seed=config.seed + (payload["train"]["iteration"] if payload else 0))
+        # a resumed run keeps the action spaces its checkpoint was trained in
+        self.spaces = action_spaces_from_checkpoint(payload) if payload is not None else ACTION_SPACES
+        self.env = PupperTrainEnv(config, seed=config.seed + (payload["train"]["iteration"] if payload else 0),
+                                  spaces=self.spaces)
         self.train_cfg = rsl_config(config)
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models
             self.alg = PPO.construct_algorithm(self.env.get_observations(), self.env, self.train_cfg, "cpu")
@@ -138,7 +143,7 @@ class Trainer(RunCheckpoints):
             state = {"alg": self.alg.save(), "iteration": self.iteration, "steps": self.steps,
                      "wall_s": self.wall_s, "config": self.config.to_dict(),
                      "ppo_iterations": self.ppo_iterations}
-        save_pupper_checkpoint(path, self.policy_net(), self.meta(), state)
+        save_pupper_checkpoint(path, self.policy_net(), self.meta(), state, self.spaces)
 
     # loop -------------------------------------------------------------------------------------
     def _actor_trainable(self, trainable: bool) -> None:
@@ -186,6 +191,7 @@ class Trainer(RunCheckpoints):
                 bad = [k for k, v in figures.items() if not math.isfinite(v)]
                 if bad:
                     raise FloatingPointError(f"training diverged: {', '.join(bad)} not finite")
+                figures = self.log_iteration(figures)
                 self._log(figures)
                 bar.update(min(n, max(0, cfg.total_steps - bar.n)))
                 bar.set_postfix_str(f"rew {figures['reward_per_step']:+.2f} vel_err {figures['vel_err']:.3f} "
