@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from gaitpref.task.envelope import ENVELOPES
 from gaitpref.task.omega import GAITS, Omega
 
+AGREEMENT_FLOORS = {"trot": 0.75, "pace": 0.75, "bound": 0.65}
 GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...], float]] = {
-    # gait: (velocities, pitches, contact-agreement floor)
-    "trot": ((-0.5, -0.25, 0.0, 0.25, 0.5), (-0.3, 0.0, 0.3), 0.75),
-    "pace": ((-0.5, -0.25, 0.0, 0.25, 0.5), (-0.3, 0.0, 0.3), 0.75),
-    "bound": ((-0.25, 0.0, 0.25), (-0.15, 0.0, 0.15), 0.65),
+    # gait: (velocities, pitches, contact-agreement floor): each gait's envelope grid
+    gait: (*ENVELOPES[gait].grid(), AGREEMENT_FLOORS[gait]) for gait in GAITS
 }
 PITCH_TOLERANCE = 0.06
 MIN_MARGIN = 0.1

@@ -19,16 +19,20 @@ from gaitpref.sim.vec_env import Randomisation
 class EnvSettings:
     episode_seconds: float = 10.0
     omega_resample_s: float = 4.0  # mean time between mid-episode omega changes (0: never)
+    command_rate: tuple[float, float] = (0.5, 0.3)  # m/s and rad per second a mid-episode change moves at
     grid_fraction: float = 0.5  # share of omegas drawn from the grid values, the rest uniform
     push_interval_s: float = 3.0  # 0 disables pushes
     push_speed: float = 0.3
     # gait draw odds (trot, pace, bound)
     gait_odds: tuple[float, float, float] = (1.0, 1.0, 1.0)
     # per robot and episode, TOML section [env.randomisation]; defaults: the robot's training
-    # ranges (pupper-v3.md section 6) where our env has them, whole-robot mass
+    # ranges (pupper-v3.md section 6) where our env has them, whole-robot mass, but what the
+    # teacher cannot walk through (teacher-driven, 128 robots, 15 s with pushes): action
+    # latency up to a whole control step (20 ms) made the bound fall in 13 of 44 episodes,
+    # 4 ms in 3 of 38; kp down to 0.8 x made the trot fall in 4 of 31
     randomisation: Randomisation = field(default_factory=lambda: Randomisation(
-        friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.8, 1.1),
-        kd_range=(0.8, 1.4), max_latency_s=0.02))
+        friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.9, 1.1),
+        kd_range=(0.8, 1.4), max_latency_s=0.004))
     obs_noise: float = 1.0  # x the robot's training observation noise (0: none)
     imu_latency_p: float = 0.5  # chance per episode that the IMU reading is one step old
     gait_window_s: float = 1.0  # the clock-free gait agreement's window

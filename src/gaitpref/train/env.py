@@ -15,7 +15,9 @@ PupperVecEnv, seen as the robot sees it.
 - omega is drawn per episode (the gait by `gait_odds`, one-hot; velocity and pitch uniform
   in that gait's envelope, gaitpref.task.envelope, or, for `grid_fraction` of draws, from
   its grid's values) and its velocity and pitch again mid-episode (every `omega_resample_s`
-  on average).
+  on average), the command then moving to the new values at most `command_rate` (m/s and
+  rad per second): a jump from -0.5 to +0.5 m/s toppled the gait controller itself (trot fell
+  in 19 of 50 nominal episodes with jumps, none without).
 - Reward: the env's r_omega terms (gait on the env's clock replaced by the clock-free
   `gait_window` agreement: each gait's pattern at the phase shift that best fits the feet's
   last `gait_window_s`, since the policy sees no clock), minus `fall_penalty` at a fall, plus
@@ -125,6 +127,7 @@ class PupperTrainEnv(_RslVecEnv):
         self._rng = np.random.default_rng(seed + 1)
         self.lower, self.upper = self.env.lower, self.env.upper
         self.omega = self.sample_omega(n)
+        self.command_goal = self.omega[:, :2].copy()  # where a mid-episode change is heading
         self.env.set_omega(self.omega)
         self._obs, _ = self.env.reset(seed=seed)
         self.last_u = np.zeros((n, robot.NUM_JOINTS))
@@ -155,8 +158,10 @@ class PupperTrainEnv(_RslVecEnv):
             return
         ids = np.flatnonzero(self._rng.random(self.num_envs) < robot.CONTROL_DT / interval)
         if len(ids):
-            self.omega[ids, :2] = self.sample_omega(len(ids), self.gait_index()[ids])[:, :2]
-            self.env.set_omega(self.omega[ids], ids)
+            self.command_goal[ids] = self.sample_omega(len(ids), self.gait_index()[ids])[:, :2]
+        step = np.asarray(self.config.env.command_rate) * robot.CONTROL_DT
+        self.omega[:, :2] += np.clip(self.command_goal - self.omega[:, :2], -step, step)
+        self.env.set_omega(self.omega)
 
     # observations -----------------------------------------------------------------------------
     def _start_episodes(self, ids: np.ndarray) -> None:
@@ -255,6 +260,7 @@ class PupperTrainEnv(_RslVecEnv):
         ids = np.flatnonzero(done)
         if len(ids):  # the env has reset them: new omegas, the robot's initial buffers
             self.omega[ids] = self.sample_omega(len(ids))
+            self.command_goal[ids] = self.omega[ids, :2]
             self.env.set_omega(self.omega[ids], ids)
         self._resample_mid_episode()
         if len(ids):
