@@ -139,3 +139,29 @@ def test_a_trajectory_that_fell_is_padded_as_lying_still():
     stopped_short = RewardFeatures(**{k: v[:12] for k, v in vars(walking).items()})
     both = reward(RewardFeatures.stack([walking, stopped_short]), omega).sum(dim=-1)
     assert both[1] < both[0]
+
+
+def test_running_gait_match_is_the_contracts_measure_at_every_step():
+    """Training's running measure equals gait_match (the contract's and the harness's) over
+    the steps so far, for patterns at any phase, off the pattern's rate, and with noise; a
+    rhythm 3 % off the rate earns less per step as the run goes on."""
+    from gaitpref.task.gaits import RunningGaitMatch
+
+    rng = np.random.default_rng(0)
+    t = np.arange(51, 501) * 0.02
+    for name, shift, rate in (("trot", 0.31, 1.0), ("pace", 0.72, 0.97), ("bound", 0.13, 1.02), ("trot", 0.5, 1.04)):
+        contacts = PATTERNS[name].contacts(PATTERNS[name].phase_at(t * rate) + shift)
+        contacts = np.where(rng.random(contacts.shape) < 0.1, 1.0 - contacts, contacts)
+        running = RunningGaitMatch(2, 0.02)
+        late = []
+        for k in range(len(t)):
+            so_far, now = running.update(np.repeat(contacts[k:k + 1], 2, axis=0), np.repeat(t[k:k + 1], 2),
+                                         np.array([True, k % 2 == 0]))
+            if k >= 49 and k % 25 == 24:
+                want = gait_match(contacts[:k + 1], t[:k + 1])
+                assert so_far[0] == pytest.approx([want[g] for g in GAITS], abs=1e-12)
+            late.append(now[0, GAITS.index(name)])
+        if rate != 1.0:  # off the rate: the run's best shift fits the end worse than the middle
+            assert np.mean(late[-100:]) < np.mean(late[150:250]) - 0.05
+    with pytest.raises(ValueError, match="does not divide"):
+        RunningGaitMatch(1, 0.021)

@@ -11,24 +11,9 @@ from gaitpref.policies.controller import GaitController
 from gaitpref.policies.pupper import FRAME, PupperPolicy, load_pupper_checkpoint
 from gaitpref.task.gaits import PATTERNS, gait_match
 from gaitpref.train.config import EnvSettings, TrainConfig
-from gaitpref.train.env import PRIVILEGED_DIM, GaitWindow, PupperTrainEnv
+from gaitpref.train.env import PRIVILEGED_DIM, PupperTrainEnv
 from gaitpref.train.runner import make_trainer, saved_config
 from gaitpref.sim.vec_env import Randomisation
-
-
-def test_windowed_gait_agreement_is_the_trajectory_agreement_without_a_clock():
-    """For a steady pattern at an arbitrary phase shift, the window's agreement equals the
-    whole-trajectory agreement at the best shift (gaitpref.task.gaits.gait_match)."""
-    t = np.arange(0, 6, 0.02)
-    for name, shift in (("pace", 0.37), ("trot", 0.81), ("bound", 0.12)):
-        contacts = PATTERNS[name].contacts(PATTERNS[name].phase_at(t) + shift)
-        window = GaitWindow(1, 50)
-        for k in range(len(t)):
-            got = window.update(contacts[k:k + 1], t[k:k + 1])[0]
-        want = gait_match(contacts, t)
-        assert got == pytest.approx([want[g] for g in ("trot", "pace", "bound")], abs=0.03)
-        mine = ("trot", "pace", "bound").index(name)
-        assert got[mine] > 0.95 and got[mine] - max(np.delete(got, mine)) > 0.3
 
 
 def test_observations_actions_and_same_step_resets(tiny_config):

@@ -34,7 +34,8 @@ class GaitPattern:
         return ((leg_phase - np.floor(leg_phase)) < self.stance_ratio).astype(np.float64)
 
     def phase_at(self, time_s: np.ndarray) -> np.ndarray:
-        return gait_phase(time_s, GAITS.index(self.name))
+        """The pattern's phase at these times, as contacts are scored (`_snap`)."""
+        return _snap(gait_phase(time_s, GAITS.index(self.name)))
 
 
 PATTERNS: dict[str, GaitPattern] = {
@@ -55,6 +56,14 @@ def gait_phase(time_s: np.ndarray, gait_index: np.ndarray | int, lead_s: np.ndar
     patterns, the controller's feet and the policies' clocks all read it."""
     t = np.asarray(time_s, dtype=np.float64) + lead_s
     return np.mod(t / CYCLES[gait_index], 1.0)
+
+
+def _snap(phase: np.ndarray) -> np.ndarray:
+    """A phase rounded to 1e-9 cycles, for scoring contacts: a control step's phase is a
+    fraction like 9 / 15, and the float quotient t / cycle lands a rounding error either side
+    of it, so whether a step on a stance boundary counted as stance was float noise; rounded,
+    every step at the same point of the cycle has the same phase, bit for bit."""
+    return np.mod(np.round(phase, 9), 1.0)
 
 PHASE_SHIFTS = np.linspace(0.0, 1.0, 36, endpoint=False)
 
@@ -109,3 +118,66 @@ def gait_match(contacts: np.ndarray, time_s: np.ndarray) -> dict[str, float]:
 
 def gait_margin(match: dict[str, float], gait: str) -> float:
     return match[gait] - max(v for g, v in match.items() if g != gait)
+
+
+class RunningGaitMatch:
+    """The contract's gait measure (`gait_match`: each gait's agreement at the whole-run best
+    phase shift, `best_shift`'s rule) kept up to date step by step for a batch of robots, so
+    that training rewards what the contract and the harness score.
+
+    With a fixed control step dt that divides every cycle, a step's phase (t / cycle) mod 1 is
+    one of P = cycle / dt values, b / P. Per robot, gait and phase bin we keep the steps n_b
+    and the contact sums C_b (4 legs) since `start`; a shift s then mismatches
+    sum_b [n_b |D_(b,s)| + |C_b| - 2 C_b . D_(b,s)] (contacts in {0, 1}: |c - d| = c + d - 2cd)
+    with D_(b,s) the pattern's contacts at b / P + s, and the agreement at the best shift is
+    1 minus the least mismatch over 4 sum_b n_b. `update` also returns this step's agreement
+    at that shift (a per-step reward whose sum over the run is the run's agreement; a rhythm
+    off the pattern's rate drifts away from the run's best shift and earns less and less).
+    It equals `gait_match` over the same steps (the mismatch counts are the same integers).
+    """
+
+    def __init__(self, n: int, dt: float):
+        self.bins: list[int] = []
+        self._count, self._pattern, self._desired = [], [], []
+        for name in GAITS:
+            pattern = PATTERNS[name]
+            bins = int(round(pattern.cycle_s / dt))
+            if abs(bins * dt - pattern.cycle_s) > 1e-9:
+                raise ValueError(f"the control step {dt} s does not divide the {name} cycle {pattern.cycle_s} s")
+            self.bins.append(bins)
+            phase = _snap(np.arange(bins) / bins)  # the phases phase_at gives the steps
+            desired = pattern.in_stance(phase[:, None, None] + PHASE_SHIFTS[None, :, None]
+                                        + np.asarray(pattern.offsets)[None, None, :])  # (P, S, 4)
+            self._desired.append(desired)
+            self._count.append(desired.sum(axis=2))  # (P, S): |D_(b,s)|
+            self._pattern.append(desired.transpose(0, 2, 1).reshape(bins * 4, len(PHASE_SHIFTS)))
+        self.steps = [np.zeros((n, p)) for p in self.bins]
+        self.sums = [np.zeros((n, p, 4)) for p in self.bins]
+
+    def reset(self, ids: np.ndarray) -> None:
+        for g in range(len(GAITS)):
+            self.steps[g][ids] = 0.0
+            self.sums[g][ids] = 0.0
+
+    def update(self, contacts: np.ndarray, time_s: np.ndarray, counted: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Add one step (contacts (N, 4) in {0, 1} at times (N,)) for the robots where
+        `counted` (default all). Returns (N, 3) each: the agreement so far at each gait's best
+        shift, and this step's agreement at that shift."""
+        n = len(contacts)
+        rows = np.arange(n)
+        counted = np.ones(n, dtype=bool) if counted is None else np.asarray(counted, dtype=bool)
+        so_far, now = np.zeros((n, len(GAITS))), np.zeros((n, len(GAITS)))
+        for g in range(len(GAITS)):
+            p = self.bins[g]
+            b = np.rint(PATTERNS[GAITS[g]].phase_at(time_s) * p).astype(np.int64) % p
+            self.steps[g][rows[counted], b[counted]] += 1.0
+            self.sums[g][rows[counted], b[counted]] += contacts[counted]
+            total = self.steps[g].sum(axis=1)
+            mismatch = (self.steps[g] @ self._count[g] + self.sums[g].sum(axis=(1, 2))[:, None]
+                        - 2.0 * self.sums[g].reshape(n, -1) @ self._pattern[g])  # (N, S)
+            best = np.argmin(mismatch, axis=1)  # the first on a tie, as best_shift
+            so_far[:, g] = 1.0 - mismatch[rows, best] / (4.0 * np.maximum(total, 1.0))
+            desired = self._desired[g][b, best]  # (N, 4)
+            now[:, g] = 1.0 - np.mean(np.abs(contacts - desired), axis=1)
+        return so_far, now

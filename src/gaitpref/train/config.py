@@ -35,11 +35,10 @@ class EnvSettings:
         kd_range=(0.8, 1.4), max_latency_s=0.004))
     obs_noise: float = 1.0  # x the robot's training observation noise (0: none)
     imu_latency_p: float = 0.5  # chance per episode that the IMU reading is one step old
-    gait_window_s: float = 1.0  # the clock-free gait agreement's window
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
     velocity_bonus_sigma: float = 0.1  # m/s
-    gait_bonus: float = 0.0  # + this x the commanded gait's windowed agreement over the best other's
+    gait_bonus: float = 0.0  # + this x the commanded gait's agreement over the best other's (this step's, at the run's best shift)
     reward_scale: float = 0.1
 
 

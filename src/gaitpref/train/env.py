@@ -18,12 +18,14 @@ PupperVecEnv, seen as the robot sees it.
   on average), the command then moving to the new values at most `command_rate` (m/s and
   rad per second): a jump from -0.5 to +0.5 m/s toppled the gait controller itself (trot fell
   in 19 of 50 nominal episodes with jumps, none without).
-- Reward: the env's r_omega terms (gait on the env's clock replaced by the clock-free
-  `gait_window` agreement: each gait's pattern at the phase shift that best fits the feet's
-  last `gait_window_s`, since the policy sees no clock), minus `fall_penalty` at a fall, plus
-  `gait_bonus` x the commanded gait's windowed agreement minus the best other gait's (all
-  four feet down agrees with every gait alike: standing still earns no bonus), and `velocity_bonus` x
-  exp(-((v - omega_v) / sigma)^2), times `reward_scale`; each term logged as reward/<name>.
+- Reward: the env's r_omega terms, the gait term measured as the contract and the harness
+  score it (gaitpref.task.gaits.RunningGaitMatch: each gait's pattern at the whole-run best
+  phase shift since the first second, not the env's clock, which the policy never sees; each
+  step earns its own agreement at that shift, so a rhythm off the pattern's rate earns less
+  and less), minus `fall_penalty` at a fall, plus `gait_bonus` x the commanded gait's
+  agreement minus the best other gait's (all four feet down agrees with every gait alike:
+  standing still earns no bonus), and `velocity_bonus` x exp(-((v - omega_v) / sigma)^2),
+  times `reward_scale`; each term logged as reward/<name>.
 - The env resets finished robots in the same step; their new omegas are drawn here.
 - `teacher_targets()` gives the gait controller's targets for the current state (DAgger).
 """
@@ -41,7 +43,7 @@ from gaitpref.policies.action_space import ACTION_SPACES, ActionSpace
 from gaitpref.robot import model as robot
 from gaitpref.sim import kinematics as kin
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
-from gaitpref.task.gaits import PATTERNS, PHASE_SHIFTS, gait_phase
+from gaitpref.task.gaits import RunningGaitMatch, gait_phase
 from gaitpref.task.envelope import envelope_table
 from gaitpref.task.omega import GAITS
 from gaitpref.task.reward import RewardWeights
@@ -59,52 +61,6 @@ SETTLE_STEPS = 50  # tracking statistics skip the first second of an episode
 NOISE = {"ang_vel": 0.1, "gravity": 0.05, "joint": 0.05, "last_action": 0.01}
 
 
-class GaitWindow:
-    """Clock-free gait agreement, per robot: each gait's desired contacts at the whole-pattern
-    phase shift that best explains the feet's recent contacts, (N, 3).
-
-    The mismatch of measured contacts c in [0, 1] with desired d in {0, 1} is linear in c:
-    |c - d| = d + c - 2 c d. So, with the gait's clock cut into B phase bins, an exponentially
-    decayed (time constant `window_steps`) sum per bin of the contacts, C_b (N, B, 4), and of
-    the steps, w_b (N, B), give the mismatch at every shift s of the pattern D (B, 4) in two
-    matrix products: [sum_b w_b |D_(b+s)| + sum C - 2 sum_b C_b . D_(b+s)] / (4 sum_b w_b).
-    The agreement is 1 minus its minimum over s (the shifts of gaitpref.task.gaits)."""
-
-    def __init__(self, n: int, window_steps: int):
-        self.decay = 1.0 - 1.0 / max(int(window_steps), 1)
-        bins = len(PHASE_SHIFTS)
-        self.bins = bins
-        self.weights = np.zeros((len(GAITS), n, bins))
-        self.sums = np.zeros((len(GAITS), n, bins, 4))
-        shift = (np.arange(bins)[:, None] + np.arange(bins)[None, :]) % bins  # [b, s] -> bin b + s
-        self._pattern_count = []  # (B, S): |D_(b+s)|
-        self._pattern = []  # (B * 4, S): D_(b+s)[leg]
-        for name in GAITS:
-            desired = PATTERNS[name].contacts((np.arange(bins) + 0.5) / bins)  # (B, 4)
-            self._pattern_count.append(desired.sum(axis=1)[shift])
-            self._pattern.append(np.transpose(desired[shift], (0, 2, 1)).reshape(bins * 4, bins))
-
-    def reset(self, ids: np.ndarray) -> None:
-        self.weights[:, ids] = 0.0
-        self.sums[:, ids] = 0.0
-
-    def update(self, contacts: np.ndarray, time_s: np.ndarray) -> np.ndarray:
-        n = len(contacts)
-        rows = np.arange(n)
-        out = np.zeros((n, len(GAITS)))
-        for g in range(len(GAITS)):
-            b = np.minimum((gait_phase(time_s, g) * self.bins).astype(np.int64), self.bins - 1)
-            self.weights[g] *= self.decay
-            self.sums[g] *= self.decay
-            self.weights[g, rows, b] += 1.0
-            self.sums[g, rows, b] += contacts
-            total = self.weights[g].sum(axis=1)
-            mismatch = (self.weights[g] @ self._pattern_count[g] + self.sums[g].sum(axis=(1, 2))[:, None]
-                        - 2.0 * self.sums[g].reshape(n, -1) @ self._pattern[g]) / (4.0 * np.maximum(total, 1e-9))[:, None]
-            out[:, g] = 1.0 - mismatch.min(axis=1)
-        return out
-
-
 class PupperTrainEnv(_RslVecEnv):
     def __init__(self, config: TrainConfig, seed: int | None = None,
                  spaces: dict[str, ActionSpace] = ACTION_SPACES):
@@ -112,7 +68,7 @@ class PupperTrainEnv(_RslVecEnv):
         self.spaces = dict(spaces)
         e = config.env
         seed = config.seed if seed is None else seed
-        weights = dataclasses.replace(RewardWeights(), gait=0.0)  # the gait term is windowed here
+        weights = dataclasses.replace(RewardWeights(), gait=0.0)  # the gait term is the contract's measure, here
         env_cfg = EnvConfig(episode_seconds=e.episode_seconds, push_interval_s=e.push_interval_s,
                             push_speed=e.push_speed, randomisation=e.randomisation, reward_weights=weights,
                             record=True)
@@ -134,7 +90,7 @@ class PupperTrainEnv(_RslVecEnv):
         self.frames = pupper.empty_history(n, self.history)
         self.imu_lagged = np.zeros(n, dtype=bool)
         self._prev_imu = np.zeros((n, 6))
-        self.window = GaitWindow(n, int(round(e.gait_window_s / robot.CONTROL_DT)))
+        self.gait_match = RunningGaitMatch(n, robot.CONTROL_DT)
         self._teacher = None
         self._start_episodes(np.arange(n))
         self._push_frames()
@@ -172,7 +128,7 @@ class PupperTrainEnv(_RslVecEnv):
         self.last_u[ids] = 0.0
         self.imu_lagged[ids] = self._rng.random(len(ids)) < self.config.env.imu_latency_p
         self._prev_imu[ids] = np.concatenate([self._obs["base_ang_vel"][ids], self._obs["gravity"][ids]], axis=1)
-        self.window.reset(ids)
+        self.gait_match.reset(ids)
 
     def _push_frames(self) -> None:
         """The newest frame, as the robot would measure it, onto each robot's history: once
@@ -240,15 +196,18 @@ class PupperTrainEnv(_RslVecEnv):
         feats = info["features"]
         step = info["record"]  # this step before any reset
         gait = np.argmax(self.omega[:, 2:5], axis=1)
-        windowed = self.window.update(step["contacts"], step["time"])
+        # the contract's figures skip the first second (gaitpref.rollout.SETTLE_S): so does its measure here
+        settled = step["time"] > SETTLE_STEPS * robot.CONTROL_DT + 1e-9
+        so_far, now = self.gait_match.update(step["contacts"], step["time"], settled)
+        now = np.where(settled[:, None], now, 0.0)
         terms = dict(info["reward_terms"])
-        terms["gait"] = self.gait_weight * np.sum(windowed * self.omega[:, 2:5], axis=1)
-        commanded = windowed[np.arange(self.num_envs), gait]
+        terms["gait"] = self.gait_weight * np.sum(now * self.omega[:, 2:5], axis=1)
+        commanded = so_far[np.arange(self.num_envs), gait]
         v, pitch = feats.forward_velocity[:, 0].numpy(), feats.pitch[:, 0].numpy()
         terms["fall"] = -e.fall_penalty * terminated
         if e.gait_bonus:  # the commanded gait's lead over the best other: standing still earns nothing
-            others = np.where(np.eye(len(GAITS), dtype=bool)[gait], -np.inf, windowed).max(axis=1)
-            terms["gait_bonus"] = e.gait_bonus * (commanded - others)
+            others = np.where(np.eye(len(GAITS), dtype=bool)[gait], -np.inf, now).max(axis=1)
+            terms["gait_bonus"] = e.gait_bonus * (now[np.arange(self.num_envs), gait] - others)
         if e.velocity_bonus:
             terms["velocity_bonus"] = e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
         total = sum(terms.values())
