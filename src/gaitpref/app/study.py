@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import random
 import secrets
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RankingRequest
                                    TrialRequest)
 from gaitpref.app.server import App, ApiError, static_dir
 from gaitpref.errors import ConfigError
+from gaitpref.files import load_toml
 from gaitpref.task.omega import Omega
 
 METHODS = ("LGPL", "PL", "L2R", "L2RF")
@@ -44,10 +44,7 @@ class StudyConfig:
 
 
 def load_study(path: Path) -> StudyConfig:
-    try:
-        raw = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"cannot read the study file {path}: {exc}") from None
+    raw = load_toml(path, "the study file")
     table = raw.get("study", {})
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: [study] must be a table")

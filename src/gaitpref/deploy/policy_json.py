@@ -142,16 +142,9 @@ def _refuse_constant(name: str):
 
 def read_json(path: Path | str) -> dict:
     """The file's top-level object; unreadable files and non-JSON are PolicyJsonError."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise PolicyJsonError(f"cannot read policy JSON {str(path)!r}: {exc.strerror or exc}") from None
-    try:
-        doc = json.loads(text, parse_constant=_refuse_constant)
-    except ValueError as exc:
-        raise PolicyJsonError(f"{path.name}: not valid JSON: {exc}") from None
-    return doc
+    from gaitpref.files import load_json
+
+    return load_json(path, "policy JSON", PolicyJsonError, parse_constant=_refuse_constant)
 
 
 def load_policy(source: Path | str | dict, params: ControllerParams = ControllerParams()) -> RobotPolicy:

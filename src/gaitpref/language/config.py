@@ -6,7 +6,6 @@ import dataclasses
 import math
 import os
 import re
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
@@ -109,12 +108,9 @@ def _coerce(name: str, value: Any, source: str) -> Any:
 
 
 def read_file(path: Path) -> dict[str, Any]:
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read {path}: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path} is not valid TOML: {exc}") from None
+    from gaitpref.files import load_toml
+
+    doc = load_toml(path, "config file")
     table = doc.get("language", {})
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: [language] must be a table")

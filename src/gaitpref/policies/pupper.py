@@ -190,14 +190,15 @@ CHECKPOINT_FORMAT = "gaitpref-pupper-policy/1"
 
 def save_pupper_checkpoint(path, net: PupperNet, meta: dict, train_state: dict | None = None) -> None:
     """A dict: format, the net's description and weights (normalisation included), `meta`
-    (how it was made: steps, wall time, command) and, for resuming, the training state."""
+    (how it was made: steps, wall time, command) and, for resuming, the training state. Only
+    tensors and plain data (`_plain`), so that `load_pupper_checkpoint` reads it weights-only."""
     from pathlib import Path
 
     payload = {"format": CHECKPOINT_FORMAT, "net": net.describe(),
                "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
-               "meta": dict(meta)}
+               "meta": _plain(dict(meta))}
     if train_state is not None:
-        payload["train"] = train_state
+        payload["train"] = _plain(train_state)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -205,23 +206,90 @@ def save_pupper_checkpoint(path, net: PupperNet, meta: dict, train_state: dict |
     tmp.replace(path)
 
 
+def _plain(value):
+    """`value` with numpy arrays as tensors and numpy scalars as Python numbers: torch's
+    weights-only unpickler takes tensors, dicts, lists, tuples, str and numbers, no numpy."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value)
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
 def load_pupper_checkpoint(path) -> dict:
-    """Read a checkpoint (a file, or a run directory's latest.pt); a missing or foreign file is
-    a ConfigError."""
+    """Read a checkpoint (a file, or a run directory's latest.pt), weights only: torch's
+    restricted unpickler, which builds tensors and plain data and never calls anything a file
+    names (weights_only=False would run whatever code a crafted .pt holds). A missing, foreign,
+    hostile or incomplete file is a ConfigError naming it."""
+    import pickle
     from pathlib import Path
 
     path = Path(path)
     if path.is_dir():
         path = path / "latest.pt"
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError(f"checkpoint {str(path)!r} does not exist")
+    if not path.is_file():  # a FIFO or a device would block or never end
+        raise ConfigError(f"checkpoint {str(path)!r} is not a regular file")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        raise ConfigError(f"checkpoint {str(path)!r} refused: it holds objects other than tensors and "
+                          "plain data, which loading could run as code; it was not loaded") from None
     except Exception as exc:  # noqa: BLE001  (any unreadable file)
         raise ConfigError(f"checkpoint {str(path)!r} is not readable: {type(exc).__name__}") from None
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise ConfigError(f"checkpoint {str(path)!r} is not a {CHECKPOINT_FORMAT} checkpoint")
+    _check_payload(payload, path)
     return payload
+
+
+def _check_payload(payload: dict, path) -> None:
+    """The keys every reader uses, checked once here (a file without them was a KeyError
+    traceback in export, eval-policy and train --resume)."""
+    def bad(what: str) -> ConfigError:
+        return ConfigError(f"checkpoint {str(path)!r} is incomplete: {what}")
+
+    desc = payload.get("net")
+    if not isinstance(desc, dict) or any(k not in desc for k in ("history", "hidden", "activation", "eps")):
+        raise bad("'net' must describe the network (history, hidden, activation, eps)")
+    sizes = desc["hidden"]
+    # bounded before the net is built: a crafted description would otherwise allocate any size
+    if not (_whole(desc["history"], 1, 64) and isinstance(sizes, (list, tuple)) and 1 <= len(sizes) <= 16
+            and all(_whole(h, 1, 8192) for h in sizes)):
+        raise bad("'net' must have history in [1, 64] and 1-16 hidden layers of 1-8192 units")
+    if not isinstance(payload.get("state_dict"), dict) or not all(
+            isinstance(v, torch.Tensor) for v in payload["state_dict"].values()):
+        raise bad("'state_dict' must map names to tensors")
+    if not isinstance(payload.get("meta"), dict):
+        raise bad("'meta' must be a table")
+    try:
+        net_from_checkpoint(payload)
+    except (ConfigError, KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise bad(f"its weights do not fit its network: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+    train = payload.get("train")
+    if train is not None:
+        if not isinstance(train, dict) or any(k not in train for k in ("iteration", "steps", "wall_s", "config")):
+            raise bad("'train' must hold iteration, steps, wall_s and config")
+        if not isinstance(train["config"], dict) or not all(
+                isinstance(train[k], (int, float)) and not isinstance(train[k], bool) and train[k] >= 0
+                for k in ("iteration", "steps", "wall_s")):
+            raise bad("'train' holds a malformed iteration, steps, wall_s or config")
+
+
+def _whole(value, lo: int, hi: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and lo <= value <= hi
+
+
+def training_state(payload: dict, path) -> dict:
+    """The checkpoint's training state (for --resume), or a ConfigError if it holds none."""
+    if "train" not in payload:
+        raise ConfigError(f"checkpoint {str(path)!r} holds no training state (a shipped policy?)")
+    return payload["train"]
 
 
 def net_from_checkpoint(payload: dict) -> PupperNet:

@@ -50,8 +50,11 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
         path = path / "trajectory.npz"
     if not path.exists():
         raise TrajectoryError(f"no trajectory at {path}")
+    from gaitpref.files import open_regular
+
+    fd = open_regular(path, "trajectory", TrajectoryError)  # a FIFO would block np.load
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with open(fd, "rb") as fh, np.load(fh, allow_pickle=False) as data:
             record = {k: data[k] for k in data.files}
     except Exception as exc:  # corrupt or foreign file
         raise TrajectoryError(f"cannot read trajectory {path}: {exc}") from None
@@ -91,8 +94,8 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
         raise bad(f"dt must be one positive number of seconds, got {dt.tolist()!r}")
     record["dt"] = np.asarray(float(dt.reshape(-1)[0]))
     for key in ("fell", "unstable"):
-        if record[key].size != 1:
-            raise bad(f"{key} must be one flag, got shape {record[key].shape}")
+        if record[key].size != 1 or record[key].reshape(-1)[0] not in (0, 1):  # NaN is neither
+            raise bad(f"{key} must be one flag (0 or 1), got {record[key].tolist()!r}")
     try:
         Omega.from_sequence(np.asarray(record["omega"]).reshape(-1))
     except OmegaError as exc:

@@ -7,12 +7,12 @@ benchmark of issue 14). Any other value is a path to a tasks file."""
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from gaitpref.errors import ConfigError, OmegaError
+from gaitpref.files import load_toml
 from gaitpref.task.omega import Omega
 
 
@@ -45,16 +45,7 @@ def resolve_tasks(value: str | Path | None) -> Path:
 
 def load_tasks(path: str | Path | None = None) -> list[StudyTask]:
     path = resolve_tasks(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"tasks file {path} does not exist") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"tasks file {path} is not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:  # a folder, no permission
-        raise ConfigError(f"cannot read tasks file {path}: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"tasks file {path} is not valid TOML: {exc}") from None
+    data = load_toml(path, "tasks file")
     entries = data.get("task")
     if not isinstance(entries, list) or not entries:
         raise ConfigError(f"tasks file {path} has no [[task]] entries")

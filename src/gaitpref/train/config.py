@@ -6,7 +6,7 @@ dataclasses (`[env]`, `[ppo]`, `[policy]`) plus top-level keys. Unknown keys are
 from __future__ import annotations
 
 import dataclasses
-import tomllib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,19 +122,17 @@ class TrainConfig:
 
     @classmethod
     def from_toml(cls, path: Path | str) -> "TrainConfig":
-        path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"config file {str(path)!r} does not exist")
-        try:
-            data = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
-        return cls.from_dict(data)
+        from gaitpref.files import load_toml
+
+        return cls.from_dict(load_toml(path, "config file"))
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
 
     def validate(self) -> "TrainConfig":
+        """Every value checked before any training, so that a run cannot fail (or divide by
+        zero at its first checkpoint) only after it trained."""
+        _check_numbers(self, "")
         if self.algorithm not in ALGORITHMS:
             raise ConfigError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
         if self.num_envs < 1:
@@ -157,6 +155,33 @@ class TrainConfig:
         if d.mixing not in ("step", "robot"):
             raise ConfigError(f"dagger.mixing must be step or robot, got {d.mixing!r}")
         return self
+
+
+# counts that must be at least 1 (a 0 divides by zero or loops forever once training runs)
+_POSITIVE = {"total_steps", "num_envs", "save_interval", "torch_threads", "num_steps_per_env",
+             "num_learning_epochs", "num_mini_batches", "steps_per_iteration", "buffer_size",
+             "batch_size", "history"}
+
+
+def _check_numbers(config, where: str) -> None:
+    """No NaN or infinity anywhere in the config, counts positive, sizes and rates > 0."""
+    for f in dataclasses.fields(config):
+        value, key = getattr(config, f.name), f"{where}{f.name}"
+        if dataclasses.is_dataclass(value):
+            _check_numbers(value, key + ".")
+            continue
+        items = value if isinstance(value, tuple) else (value,)
+        if any(isinstance(v, float) and not math.isfinite(v) for v in items):
+            raise ConfigError(f"config key {key!r} must be finite, got {value!r}")
+        if f.name in _POSITIVE and not all(isinstance(v, int) and v >= 1 for v in items):
+            raise ConfigError(f"config key {key!r} must be at least 1, got {value!r}")
+        if (f.name in ("hidden", "critic_hidden") and not (value and all(isinstance(v, int) and v >= 1
+                                                                          for v in value))):
+            raise ConfigError(f"config key {key!r} must be positive layer sizes, got {list(value)}")
+        if f.name in ("learning_rate", "init_std", "epochs", "reward_scale") and not value > 0:
+            raise ConfigError(f"config key {key!r} must be positive, got {value!r}")
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0:
+            raise ConfigError(f"config key {key!r} must not be negative, got {value!r}")
 
 
 def _build(defaults, data: Any, where: str):

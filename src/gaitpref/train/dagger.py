@@ -25,7 +25,8 @@ import numpy as np
 import torch
 
 from gaitpref.errors import ConfigError
-from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint, save_pupper_checkpoint
+from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint,
+                                      save_pupper_checkpoint, training_state
 from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
@@ -48,8 +49,7 @@ class DaggerTrainer(RunCheckpoints):
         payload = None
         if resume is not None:
             payload = load_pupper_checkpoint(resume)
-            if "train" not in payload:
-                raise ConfigError(f"checkpoint {str(resume)!r} holds no training state (a shipped policy?)")
+            training_state(payload, resume)
             self.net = net_from_checkpoint(payload)
             self.normalised = True
             self.iteration = int(payload["train"]["iteration"])
@@ -59,7 +59,11 @@ class DaggerTrainer(RunCheckpoints):
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.dagger.learning_rate,
                                           weight_decay=config.dagger.weight_decay)
         if payload is not None and "optimizer" in payload["train"]:
-            self.optimizer.load_state_dict(payload["train"]["optimizer"])
+            try:
+                self.optimizer.load_state_dict(payload["train"]["optimizer"])
+            except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+                raise ConfigError(f"checkpoint {str(resume)!r}: its optimizer state does not fit the network: "
+                                  f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
         self.env = PupperTrainEnv(config, seed=config.seed + self.iteration)
         d = config.dagger
         self.inputs = np.zeros((d.buffer_size, self.net.input_dim), dtype=np.float32)

@@ -29,7 +29,8 @@ from pathlib import Path
 import torch
 
 from gaitpref.errors import ConfigError
-from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint, save_pupper_checkpoint
+from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint,
+                                      save_pupper_checkpoint, training_state
 from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
@@ -73,8 +74,7 @@ class Trainer(RunCheckpoints):
         payload = None
         if resume is not None:
             payload = load_pupper_checkpoint(resume)
-            if "train" not in payload:
-                raise ConfigError(f"checkpoint {str(resume)!r} holds no training state (a shipped policy?)")
+            training_state(payload, resume)
         self.config = config.validate()
         torch.manual_seed(config.seed)
         torch.set_num_threads(max(1, config.torch_threads))
@@ -217,10 +217,7 @@ class Trainer(RunCheckpoints):
 
 def saved_config(resume: Path) -> TrainConfig:
     """The TrainConfig a resumable checkpoint (or run directory) was trained with."""
-    payload = load_pupper_checkpoint(resume)
-    if "train" not in payload:
-        raise ConfigError(f"checkpoint {str(resume)!r} holds no training state (a shipped policy?)")
-    return TrainConfig.from_dict(payload["train"]["config"])
+    return TrainConfig.from_dict(training_state(load_pupper_checkpoint(resume), resume)["config"])
 
 
 def make_trainer(config: TrainConfig, out_dir: Path, resume: Path | None = None, progress: bool = True,
