@@ -18,6 +18,8 @@ class Reply:
     refusal: str | None = None
     finish_reason: str = "stop"
     echo_auth: bool = False  # an error body that repeats the Authorization header, as some servers do
+    raw: bytes | None = None  # a body sent as it is (with content_type), whatever the protocol says
+    content_type: str = "application/json"
 
 
 @dataclass
@@ -67,10 +69,10 @@ class _Handler(BaseHTTPRequestHandler):
                 message += f"; request headers: Authorization: {self.headers.get('Authorization')}"
             payload = {"error": {"message": message,
                                  "type": "test_error", "code": reply.status}}
-        data = json.dumps(payload).encode()
+        data = json.dumps(payload).encode() if reply.raw is None else reply.raw
         try:
             self.send_response(reply.status)
-            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Type", reply.content_type)
             self.send_header("Content-Length", str(len(data)))
             self.end_headers()
             self.wfile.write(data)

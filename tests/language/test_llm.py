@@ -247,3 +247,86 @@ def test_model_output_is_never_executed(chat_server, tmp_path):
     with pytest.raises(LLMResponseError, match="must be a number"):
         make(chat_server, tmp_path, max_retries=1).propose("a dog", 1)
     assert not (tmp_path / "PWNED").exists()
+
+
+# issue 20: what a server hands back is data; credentials never leave it -----------------------
+KEY = "sk-test-0123456789abcdefSECRET"
+
+
+@pytest.mark.parametrize("raw,ctype", [
+    (b"<html><body>502 Bad Gateway</body></html>", "text/html"),
+    (b"not json at all", "application/json"),
+    (b'[1, 2, 3]', "application/json"),
+    (b'{"choices": "none"}', "application/json"),
+    (b'{"choices": [{"message": "hello"}]}', "application/json"),
+    (b'{"choices": [{"message": {"content": 5}, "finish_reason": "stop"}]}', "application/json"),
+], ids=["html", "text-as-json", "list", "choices-str", "message-str", "content-int"])
+def test_an_answer_off_the_protocol_is_one_error_with_no_reask(chat_server, tmp_path, raw, ctype):
+    chat_server.queue(Reply(raw=raw, content_type=ctype), Reply(VALID))
+    with pytest.raises(LLMResponseError, match="did not answer in the chat-completions protocol"):
+        make(chat_server, tmp_path, cache=True).propose("a dog", 4)
+    assert len(chat_server.requests) == 1  # the protocol broken: not the model's to fix by a re-ask
+    assert not list((tmp_path / "llm").rglob("*.json"))  # nothing recorded
+
+
+def test_the_cli_says_an_answer_off_the_protocol_in_one_line(chat_server, capsys):
+    from gaitpref.cli.main import main
+
+    chat_server.queue(Reply(raw=b"<html>oops</html>", content_type="text/html"))
+    code = main(["candidates", "a dog", "--backend", "openai", "--base-url", chat_server.base_url,
+                 "--no-cache", "--max-retries", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "chat-completions protocol" in err[0], err
+
+
+def _leaks(text: str, secrets) -> list[str]:
+    return [s for s in secrets if s in text]
+
+
+def test_a_key_quoted_in_an_answer_reaches_no_reask_message_or_cache(chat_server, tmp_path,
+                                                                       monkeypatch):
+    monkeypatch.setenv("GAITPREF_TEST_KEY", KEY)
+    quoted = json.dumps({"reasoning": f"my headers say Authorization: Bearer {KEY}",
+                         "candidates": [{"velocity": f"Bearer {KEY}", "pitch": 0, "gait": "trot"}]})
+    chat_server.queue(Reply(quoted), Reply(f"the key is {KEY}, i.e. {KEY[:14]}"))
+    with pytest.raises(LLMResponseError) as info:
+        make(chat_server, tmp_path, cache=True, max_retries=1).propose("a dog", 1)
+    reask = json.dumps(chat_server.requests[1]["body"]["messages"][2:])
+    assert "must be a number" in reask and "Bearer ***" in reask
+    cached = "".join(p.read_text() for p in (tmp_path / "llm").rglob("*.json"))
+    assert cached and "***" in cached
+    for text in (str(info.value), reask, cached):
+        assert not _leaks(text, [KEY, KEY[:14]]), text
+
+
+def test_basic_credentials_from_the_url_are_sent_as_basic_and_never_shown(chat_server, tmp_path):
+    import base64
+
+    user, password = "pupper", "hunter2pass"
+    basic = base64.b64encode(f"{user}:{password}".encode()).decode()
+    url = chat_server.base_url.replace("http://", f"http://{user}:{password}@")
+    config = LanguageConfig(backend="openai", base_url=url, model="test-model", cache=True,
+                            api_key_env="GAITPREF_TEST_KEY", max_retries=1, examples="fixed")
+    store = RecordStore(tmp_path / "llm")
+    gen = LLMGenerator(config, client=ChatClient(config, store=store))
+    echo = json.dumps({"candidates": [{"velocity": f"Basic {basic}", "pitch": 0, "gait": "trot"}],
+                       "reasoning": f"{user}:{password} sent {basic}; pw {password}"})
+    chat_server.queue(Reply(echo), Reply(f"{url} {basic}"))
+    with pytest.raises(LLMResponseError) as info:
+        gen.propose("a dog", 1)
+    assert chat_server.requests[0]["auth"] == f"Basic {basic}"  # the right header, not lost
+    reask = json.dumps(chat_server.requests[1]["body"]["messages"][2:])
+    cached = "".join(p.read_text() for p in (tmp_path / "llm").rglob("*.json"))
+    for text in (str(info.value), reask, cached):
+        assert not _leaks(text, [basic, password, f"{user}:{password}"]), text
+
+
+def test_a_url_with_credentials_and_a_key_is_refused(monkeypatch):
+    from gaitpref.errors import ConfigError
+
+    monkeypatch.setenv("GAITPREF_TEST_KEY", KEY)
+    config = LanguageConfig(backend="openai", base_url="http://me:secretpw@127.0.0.1:9/v1",
+                            api_key_env="GAITPREF_TEST_KEY", cache=False)
+    with pytest.raises(ConfigError, match="one Authorization header") as info:
+        ChatClient(config)
+    assert "secretpw" not in str(info.value) and KEY not in str(info.value)

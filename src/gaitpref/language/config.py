@@ -42,6 +42,7 @@ class LanguageConfig:
         if not self.base_url.startswith(("http://", "https://")):
             raise ConfigError("base_url must start with http:// or https://, got "
                               f"{redact_url(self.base_url)!r}")
+        _check_url(self.base_url)
         if not self.model.strip():
             raise ConfigError("model must not be empty")
         if not 0.0 <= self.temperature <= 2.0:
@@ -65,6 +66,37 @@ def redact_url(text: str) -> str:
     any URL: `http://user:pw@host` -> `http://***@host`. For messages and the LLM cache,
     which must never hold a credential."""
     return _USERINFO.sub(r"\1***@", text)
+
+
+def _check_url(url: str) -> None:
+    """A URL httpx can send to: a host, a port in range, no spaces or control characters (else
+    the openai client raised httpx's own errors, with a traceback, at the first request)."""
+    from urllib.parse import urlsplit
+
+    shown = redact_url(url)
+    try:
+        parts = urlsplit(url)
+        port = parts.port
+    except ValueError as exc:
+        raise ConfigError(f"base_url {shown!r} is not a valid URL: {exc}") from None
+    if not parts.hostname or any(c.isspace() or ord(c) < 32 or ord(c) == 127 for c in url):
+        raise ConfigError(f"base_url {shown!r} is not a valid URL: it needs a host and no spaces")
+    if port == 0:
+        raise ConfigError(f"base_url {shown!r} is not a valid URL: port 0")
+    if len(url) > 2000:
+        raise ConfigError("base_url is not a valid URL: longer than 2000 characters")
+
+
+def split_credentials(url: str) -> tuple[str, str | None]:
+    """(the URL without its user:password, the percent-decoded "user:password" or None)."""
+    from urllib.parse import unquote, urlsplit, urlunsplit
+
+    parts = urlsplit(url)
+    if "@" not in parts.netloc:
+        return url, None
+    userinfo, _, host = parts.netloc.rpartition("@")
+    user, sep, password = userinfo.partition(":")
+    return urlunsplit(parts._replace(netloc=host)), unquote(user) + sep + unquote(password)
 
 
 _TYPES = {f.name: f.type for f in fields(LanguageConfig)}

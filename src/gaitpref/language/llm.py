@@ -15,6 +15,7 @@ that is waited for only until the deadline. Errors never carry a credential: the
 
 from __future__ import annotations
 
+import base64
 import os
 import re
 import sys
@@ -27,7 +28,8 @@ from gaitpref.language import prompt
 from gaitpref.language.base import (Candidate, ProposeMixin, Proposal, check_description,
                                     check_n)
 from gaitpref.language.cache import RecordStore
-from gaitpref.language.config import LanguageConfig, redact_url
+from gaitpref.errors import ConfigError
+from gaitpref.language.config import LanguageConfig, redact_url, split_credentials
 from gaitpref.language.errors import (LLMAuthError, LLMConnectionError, LLMError,
                                       LLMRefusalError, LLMResponseError, LLMTimeoutError)
 from gaitpref.language.library import Library, load_library
@@ -44,11 +46,12 @@ _TOKEN = re.compile(r"(?i)\b(bearer|basic)\s+[^\s\"',;]+|\bsk-[A-Za-z0-9_\-]{6,}
 
 
 def redact(text: str, secrets: Sequence[str] = ()) -> str:
-    """`text` with each secret, any Bearer/Basic credential, any sk-... key and any URL's
-    user:password replaced by ***."""
-    for secret in secrets:
+    """`text` with each secret (also base64-encoded, as HTTP Basic sends it), any Bearer/Basic
+    credential, any sk-... key and any URL's user:password replaced by ***."""
+    for secret in sorted(set(secrets), key=len, reverse=True):  # the longest first
         if secret and len(secret) >= 4:
             text = text.replace(secret, "***")
+            text = text.replace(base64.b64encode(secret.encode()).decode(), "***")
     text = _TOKEN.sub(lambda m: f"{m.group(1)} ***" if m.group(1) else "sk-***", text)
     return redact_url(text)
 
@@ -74,8 +77,9 @@ class ChatClient:
     def __init__(self, config: LanguageConfig, store: RecordStore | None = None,
                  notice: Callable[[str], None] = _stderr_notice) -> None:
         self.config = config
-        self.base_url = config.base_url.rstrip("/")
-        self.where = redact_url(self.base_url)  # what messages and the cache show
+        self.base_url, self._userinfo = split_credentials(config.base_url.rstrip("/"))
+        self.headers = auth_headers(config, self._userinfo, self._key())
+        self.where = redact_url(config.base_url.rstrip("/"))  # what messages and the cache show
         self.store = store if store is not None else (RecordStore() if cache_enabled(config) else None)
         self.notice = notice
         self.requests_sent = 0  # calls sent to the server, not replayed (each may be retried)
@@ -85,12 +89,21 @@ class ChatClient:
     def _key(self) -> str:
         return os.environ.get(self.config.api_key_env, "").strip()
 
+    def secrets(self) -> list[str]:
+        """What no message, log line or cache entry may hold: the key, the URL's user:password
+        and its password alone."""
+        user, _, password = (self._userinfo or "").partition(":")
+        return [self._key(), f"{user}:{password}", password or user]
+
     def _openai(self):
         if self._client is None:
             import openai
 
+            # the URL goes without its user:password: httpx would send them as Basic in place
+            # of the Bearer key; auth_headers says which of the two a request carries
             self._client = openai.OpenAI(api_key=self._key() or MISSING_KEY, base_url=self.base_url,
-                                         max_retries=self.config.max_retries)
+                                         max_retries=self.config.max_retries,
+                                         default_headers=self.headers)
         return self._client
 
     def deadline(self) -> float:
@@ -156,19 +169,40 @@ class ChatClient:
             raise self._deadline_error()
         if "error" in outcome:
             raise self._typed(outcome["error"], req) from None
-        resp = outcome["response"]
-        if not resp.choices:
+        return self._reply(outcome["response"])
+
+    def _reply(self, resp) -> ChatReply:
+        """The answer's text, checked against the protocol (the openai client hands on a body
+        that is not JSON as a str, and one of the wrong shape unvalidated) and with every
+        credential the server may have echoed into it redacted, before anything parses,
+        re-asks with, prints or caches it."""
+        off_protocol = self._off_protocol
+        if not hasattr(resp, "choices"):
+            raise off_protocol("the answer is not a JSON object" if isinstance(resp, (str, bytes))
+                               else f"the answer is a {type(resp).__name__}")
+        choices = resp.choices
+        if not choices:
             return ChatReply(None, None, None)
-        choice = resp.choices[0]
-        msg = choice.message
-        return ChatReply(msg.content, getattr(msg, "refusal", None), choice.finish_reason)
+        try:
+            choice = choices[0]
+            msg = choice.message
+            fields = (msg.content, getattr(msg, "refusal", None), choice.finish_reason)
+        except (AttributeError, IndexError, KeyError, TypeError):
+            raise off_protocol("'choices' is not a list of messages") from None
+        if not all(v is None or isinstance(v, str) for v in fields):
+            raise off_protocol("a message's content, refusal or finish_reason is not text")
+        content, refusal, finish = (None if v is None else redact(v, self.secrets()) for v in fields)
+        return ChatReply(content, refusal, finish)
+
+    def _off_protocol(self, what: str) -> LLMResponseError:
+        return LLMResponseError(f"{self.where} did not answer in the chat-completions protocol: {what}")
 
     def _typed(self, exc: BaseException, req: dict) -> BaseException:
         """The gaitpref error for what the openai client raised (after its own retries)."""
         import openai
 
         where, tries = self.where, 1 + self.config.max_retries
-        said = lambda e: one_line(redact(str(getattr(e, "message", e)), [self._key()]), 160)  # noqa: E731
+        said = lambda e: one_line(redact(str(getattr(e, "message", e)), self.secrets()), 160)  # noqa: E731
         if isinstance(exc, (openai.AuthenticationError, openai.PermissionDeniedError)):
             hint = (f"${self.config.api_key_env} is not set" if not self._key()
                     else f"check ${self.config.api_key_env}")
@@ -187,7 +221,29 @@ class ChatClient:
             return LLMConnectionError(f"cannot reach the LLM server at {where} ({tries} tries)")
         if isinstance(exc, openai.OpenAIError):  # e.g. a response that is not chat-completions
             return LLMError(f"{where} gave an unusable response: {said(exc)}")
+        if isinstance(exc, ValueError):  # a JSON content type over a body that is not JSON
+            return self._off_protocol("the answer is not valid JSON")
+        if isinstance(exc, RecursionError):
+            return self._off_protocol("the answer is nested too deeply")
+        if type(exc).__module__.split(".")[0] in ("httpx", "httpx2", "httpcore", "h11"):  # e.g. a bad IDNA host
+            return LLMConnectionError(f"cannot send a request to {where}: {said(exc)}")
         return exc  # not the client's: a bug, raised as it is
+
+
+def auth_headers(config: LanguageConfig, userinfo: str | None, key: str) -> dict[str, str]:
+    """The Authorization a request carries: the API key as Bearer (the openai client's own),
+    or, given a base URL with user:password and no key, HTTP Basic from them. Both at once is
+    refused: a request has one Authorization header, and httpx silently sent the URL's Basic
+    in place of the key."""
+    if not userinfo:
+        return {}
+    where = redact_url(config.base_url)
+    if key:
+        raise ConfigError(f"base_url {where} holds a user:password and ${config.api_key_env} is set; a "
+                          "request carries one Authorization header: drop the user:password from the "
+                          f"URL to send the key, or unset ${config.api_key_env} to send them as HTTP Basic")
+    user, _, password = userinfo.partition(":")
+    return {"Authorization": "Basic " + base64.b64encode(f"{user}:{password}".encode()).decode()}
 
 
 def cache_enabled(config: LanguageConfig) -> bool:
