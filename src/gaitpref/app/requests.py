@@ -35,6 +35,8 @@ Description = Annotated[StrictStr, _text(check_description)]
 Feedback = Annotated[StrictStr, _text(check_feedback)]
 Name = Annotated[StrictStr, _text(lambda v: check_text(v, "name", MAX_NAME))]
 Participant = Annotated[StrictStr, _text(lambda v: check_text(v, "participant", MAX_PARTICIPANT))]
+# a session's key, compared byte by byte: a lone surrogate cannot be encoded (it was a 500)
+SessionKey = Annotated[StrictStr, _text(lambda v: check_text(v, "session_id", 200))]
 # A group of tied candidate ids; a bare id is a group of one.
 Group = Annotated[list[StrictStr], BeforeValidator(lambda v: [v] if isinstance(v, str) else v),
                   Field(min_length=1)]
@@ -56,16 +58,16 @@ class EmptyRequest(BaseModel):
 
 class BehaviourRequest(BaseModel):
     name: Name
-    session_id: StrictStr
+    session_id: SessionKey
 
 
 class RenameRequest(BaseModel):
     name: Name
-    session_id: StrictStr  # the key: the session the behaviour was saved from
+    session_id: SessionKey  # the key: the session the behaviour was saved from
 
 
 class DeleteRequest(BaseModel):
-    session_id: StrictStr
+    session_id: SessionKey
 
 
 class TrialRequest(BaseModel):

@@ -368,12 +368,18 @@ class App:
         ranking = [[cands[i]["id"] for i in g] for g in groups]
         # The ranking is committed before the fit starts: a server killed while fitting keeps
         # it and fits it on its next start (recover).
-        ranking_id = self.store.add_ranking(session_id, round_, ranking)
+        try:
+            ranking_id = self.store.add_ranking(session_id, round_, ranking)
+        except StoreConflict as exc:
+            raise ApiError(409, str(exc)) from None
         try:
             row = self._fit(session_id, round_, ranking_id, cands, groups, emit)
         except GaitprefError:  # the ranking itself cannot be learned from: take it back
             self.store.drop_ranking(ranking_id)
             raise
+        except StoreConflict as exc:  # a study trial's finals were fixed while it was fitted
+            self.store.drop_ranking(ranking_id)
+            raise ApiError(409, f"{exc}; this ranking came too late and was not kept") from None
         return {"session_id": session_id, **result_json(row)}
 
     def _fit(self, session_id: str, round_: int, ranking_id: int, cands, groups,
@@ -419,6 +425,8 @@ class App:
             except GaitprefError as exc:  # e.g. its rollout files were deleted; keep the ranking
                 log.warning("ranking %s of session %s not recovered: %s", ranking["id"],
                             ranking["session_id"], exc)
+            except StoreConflict:  # a study trial's finals were fixed before it was fitted
+                self.store.drop_ranking(ranking["id"])
         return done
 
     def _result(self, session_id: str, round_: int):
@@ -505,6 +513,18 @@ def _name_conflict() -> Iterator[None]:
         raise ApiError(409, f"a behaviour named {exc.name!r} is in the library already; choose "
                             f"another name (e.g. {exc.suggestion!r}) or rename the saved one",
                        extra={"suggestion": exc.suggestion}) from None
+
+
+def attachment(name: str, suffix: str) -> str:
+    """Content-Disposition for a download named after `name`: an ASCII filename for old
+    clients and RFC 5987's filename* with the name in UTF-8 (a header is Latin-1: a name with
+    other letters in the plain filename was a 500)."""
+    from urllib.parse import quote
+
+    stem = name[:60]
+    ascii_stem = "".join(ch if ch.isascii() and (ch.isalnum() or ch in "-_") else "_" for ch in stem)
+    return (f'attachment; filename="{ascii_stem or "behaviour"}{suffix}"; '
+            f"filename*=UTF-8''{quote(stem + suffix, safe='')}")
 
 
 def _finite(x: float) -> float:
@@ -696,9 +716,8 @@ def create_app(settings: Settings) -> FastAPI:
                "round": b["round"], "created": b["created"],
                "rollout": b["rollout"],
                "robot": robot_command_json(Omega.from_sequence(b["omega_deployed"]))}
-        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in b["name"])[:60] or "behaviour"
         return Response(json.dumps(doc, indent=2) + "\n", media_type="application/json",
-                        headers={"Content-Disposition": f'attachment; filename="{safe}.json"'})
+                        headers={"Content-Disposition": attachment(b["name"], ".json")})
 
     @app.get("/api/rollouts/{digest}/poses")
     def poses(digest: str):

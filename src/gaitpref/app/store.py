@@ -163,11 +163,15 @@ def prepare_database(path: Path) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.exists():
+            if not path.is_file():  # a FIFO blocks the read below; a device is no database
+                raise ConfigError(f"the database {path} is not a regular file; give --db a file")
             with open(path, "rb") as f:
                 header = f.read(len(SQLITE_HEADER))
             if header and header != SQLITE_HEADER:
                 raise ConfigError(f"{path} is not an SQLite database (it does not start with "
                                   f"SQLite's header); give --db a new path or a gaitpref database")
+            if header:
+                _check_intact(path)
         else:
             os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
         for file in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
@@ -175,6 +179,22 @@ def prepare_database(path: Path) -> None:
                 os.chmod(file, 0o600)  # left readable by an older version
     except OSError as exc:
         raise ConfigError(f"cannot use the database {path}: {exc.strerror or exc}") from None
+
+
+def _check_intact(path: Path) -> None:
+    """SQLite's quick_check, read-only: a damaged database is refused at start-up rather than
+    failing (or losing rankings) at some later request."""
+    try:
+        conn = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True, timeout=30)
+        try:
+            problems = [r[0] for r in conn.execute("PRAGMA quick_check").fetchall()]
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError as exc:
+        problems = [str(exc)]
+    if problems != ["ok"]:
+        raise ConfigError(f"the database {path} is damaged (SQLite's quick_check: "
+                          f"{problems[0][:200]}); restore it from a copy or give --db a new path")
 
 
 class Store:
@@ -262,7 +282,9 @@ class Store:
 
     # rankings and results ---------------------------------------------------------------------
     def add_ranking(self, session_id: str, round_: int, ranking: list[list[str]]) -> int:
+        """StoreConflict if the session is a study set whose trial showed its finals."""
         with self._tx() as db:
+            _check_trial_open(db, session_id)
             cur = db.execute("INSERT INTO rankings (session_id, round, ranking, created) "
                              "VALUES (?, ?, ?, ?)", (session_id, round_, dumps(ranking), now()))
             return int(cur.lastrowid)
@@ -274,7 +296,10 @@ class Store:
                        "(SELECT 1 FROM results WHERE ranking_id = ?)", (ranking_id, ranking_id))
 
     def add_result(self, ranking_id: int, session_id: str, round_: int, result: NewResult) -> None:
+        """StoreConflict, and nothing written, if the session is a study set whose trial showed
+        its finals since the ranking came in: the finals were fixed from the results before."""
         with self._tx() as db:
+            _check_trial_open(db, session_id)
             db.execute("INSERT OR IGNORE INTO results (ranking_id, session_id, round, omega, "
                        "omega_deployed, uncertainty, loss, accuracy, rollout, summary, created, "
                        "gait_probabilities) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -346,10 +371,13 @@ class Store:
 
     def set_feedback(self, trial_id: str, text: str, omega: list[float], rollout: str,
                      summary: dict) -> None:
+        """StoreConflict if the trial's finals were shown meanwhile (they are fixed)."""
         with self._tx() as db:
-            db.execute("UPDATE study_trials SET feedback = ?, l2rf_omega = ?, l2rf_rollout = ?, "
-                       "l2rf_summary = ? WHERE id = ?",
-                       (text, dumps(omega), rollout, dumps(summary), trial_id))
+            cur = db.execute("UPDATE study_trials SET feedback = ?, l2rf_omega = ?, l2rf_rollout = ?, "
+                             "l2rf_summary = ? WHERE id = ? AND final_order IS NULL",
+                             (text, dumps(omega), rollout, dumps(summary), trial_id))
+            if cur.rowcount != 1:
+                raise StoreConflict(f"trial {trial_id} showed its finals; it takes no more feedback")
 
     def fix_final_order(self, trial_id: str, order: list[str]) -> list[str]:
         """Store the order of the final behaviours unless one is stored; return the stored one."""
@@ -382,6 +410,16 @@ class Store:
     def render_done(self, digest: str) -> None:
         with self._tx() as db:
             db.execute("DELETE FROM renders WHERE rollout = ?", (digest,))
+
+
+def _check_trial_open(db: sqlite3.Connection, session_id: str) -> None:
+    """Inside the write's transaction, so that a ranking and a trial's finals are ordered: the
+    finals are fixed from the results before them, and nothing after changes them."""
+    closed = db.execute("SELECT 1 FROM study_trials WHERE (lgpl_session = ? OR pl_session = ?) "
+                        "AND final_order IS NOT NULL", (session_id, session_id)).fetchone()
+    if closed is not None:
+        raise StoreConflict("the final behaviours of this study trial have been shown; its "
+                            "rankings are fixed")
 
 
 def _check_name_free(db: sqlite3.Connection, name: str, behaviour_id: str | None = None) -> None:

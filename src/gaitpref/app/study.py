@@ -24,11 +24,12 @@ from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 
 from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RankingRequest, RatingsRequest,
                                    TrialRequest)
 from gaitpref.app.server import App, ApiError, static_dir
+from gaitpref.app.store import StoreConflict
 from gaitpref.errors import ConfigError
 from gaitpref.files import load_toml
 from gaitpref.task.omega import Omega
@@ -65,9 +66,14 @@ def load_study(path: Path) -> StudyConfig:
 
 class Study:
     """Blinding: the participant addresses a trial's sets by number, never by session id, and
-    sees no rationale; the final behaviours and L2R play from trial URLs that carry no rollout
-    hash, so none can be matched to a set (or a method) by its name. Once the finals are
-    shown the rankings and feedback are fixed; once rated, the trial takes nothing more."""
+    sees no rationale. A set's candidates carry only an id and a label (no omega, words or
+    summary: the prior's candidates cluster where random ones do not, and the numbers would say
+    which set is which), and every behaviour of a trial (candidates, L2R, the finals) plays from
+    a trial URL that carries no rollout hash and is served with no ETag, no Last-Modified and
+    no-store, so no URL can be matched to another by name, validator or cache. Once the finals
+    are shown the rankings and feedback are fixed (in the store's transactions: a ranking or
+    feedback that loses the race is a 409 and changes nothing) and the L2R URL closes; once
+    rated, the trial takes nothing more."""
 
     def __init__(self, app: App, config: StudyConfig) -> None:
         self.app = app
@@ -105,7 +111,8 @@ class Study:
                              pl["session_id"], [m for m, _ in sets], l2r.to_list(), stored.hash,
                              stored.summary)
         return {"trial_id": trial_id, "description": description,
-                "sets": [{"set": i + 1, "candidates": s["candidates"]}
+                "sets": [{"set": i + 1, "candidates": [blind_candidate(trial_id, i + 1, c)
+                                                       for c in s["candidates"]]}
                          for i, (_, s) in enumerate(sets)],
                 "l2r": trial_urls(trial_id, "l2r")}
 
@@ -127,7 +134,11 @@ class Study:
         current = Omega.from_sequence(json.loads(trial["l2r_omega"]))
         revised = self.app.pipeline.generator().revise(trial["description"], current, text)
         stored = self.app.pipeline.simulate([revised.deployed()])[0]
-        self.store.set_feedback(trial_id, text, revised.to_list(), stored.hash, stored.summary)
+        try:
+            self.store.set_feedback(trial_id, text, revised.to_list(), stored.hash, stored.summary)
+        except StoreConflict:  # the finals were shown while it was simulated: they stay
+            raise ApiError(409, "the final behaviours have been shown meanwhile; this trial takes "
+                                "no more feedback and this one was not kept") from None
         return {"trial_id": trial_id, "revised": True}
 
     def _rollouts(self, trial) -> dict[str, str]:
@@ -154,15 +165,29 @@ class Study:
                 "behaviours": [{"label": str(i + 1), **trial_urls(trial_id, f"finals/{i + 1}")}
                                for i in range(len(order))]}
 
-    def rollout_of(self, trial_id: str, which: str) -> str:
-        """The rollout behind a trial URL: "l2r", or a final's label once the finals are shown."""
+    def l2r_rollout(self, trial_id: str) -> str:
+        """The rollout behind the trial's L2R URL, until the finals are shown."""
         trial = self._trial(trial_id)
-        if which == "l2r":
-            return trial["l2r_rollout"]
+        if trial["final_order"] is not None:
+            raise ApiError(409, "the final behaviours have been shown; the first behaviour plays "
+                                "among them now")
+        return trial["l2r_rollout"]
+
+    def final_rollout(self, trial_id: str, which: str) -> str:
+        """The rollout behind a final's label, once the finals are shown."""
+        trial = self._trial(trial_id)
         order = json.loads(trial["final_order"]) if trial["final_order"] else []
         if which not in [str(i + 1) for i in range(len(order))]:
             raise ApiError(404, f"trial {trial_id} has no final behaviour {which!r} (yet)")
         return self._rollouts(trial)[order[int(which) - 1]]
+
+    def candidate_rollout(self, trial_id: str, set_number: int, candidate_id: str) -> str:
+        """The rollout of a candidate of a trial's set, by the ids the participant was given."""
+        session_id = self._set_session(self._trial(trial_id), set_number)
+        for row in self.store.candidates(session_id, self.store.latest_round(session_id)):
+            if row["id"] == candidate_id:
+                return row["rollout"]
+        raise ApiError(404, f"set {set_number} of trial {trial_id} has no candidate {candidate_id!r}")
 
     def rate(self, trial_id: str, ratings: dict[str, int], best: str) -> dict:
         trial = self._trial(trial_id)
@@ -186,6 +211,18 @@ def trial_urls(trial_id: str, which: str) -> dict:
     base = f"/api/study/trials/{trial_id}/{which}"
     return {"video_url": f"{base}/poses", "poses_url": f"{base}/poses",
             "mp4_url": f"{base}/video.mp4"}
+
+
+def blind_candidate(trial_id: str, set_number: int, candidate: dict) -> dict:
+    """What a participant is told of a candidate: its id (to rank by), label and trial URLs."""
+    return {"id": candidate["id"], "label": candidate["label"], "index": candidate["index"],
+            **trial_urls(trial_id, f"sets/{set_number}/candidates/{candidate['id']}")}
+
+
+def _blind_file(path: Path, media_type: str) -> Response:
+    """The file's bytes with no validator or date (FileResponse adds an ETag and Last-Modified
+    from the file's stat, which matched a final to the set or the moment that made it)."""
+    return Response(path.read_bytes(), media_type=media_type, headers={"Cache-Control": "no-store"})
 
 
 def attach_study(app: FastAPI, path: Path) -> Study:
@@ -223,27 +260,43 @@ def attach_study(app: FastAPI, path: Path) -> Study:
     async def rate(trial_id: str, body: RatingsRequest):
         return await run_in_threadpool(study.rate, trial_id, body.ratings, body.best)
 
-    def _rollout(trial_id: str, which: str) -> str:
-        digest = study.rollout_of(trial_id, which)
+    def _checked(digest: str) -> str:
         if not state.pipeline.rollout_exists(digest):
             raise ApiError(404, "this behaviour's rollout is missing from the data directory")
         return digest
 
-    @app.get("/api/study/trials/{trial_id}/l2r/poses")
-    @app.get("/api/study/trials/{trial_id}/finals/{label}/poses")
-    def trial_poses(trial_id: str, label: str = "l2r"):
-        digest = _rollout(trial_id, label)
-        return FileResponse(state.pipeline.poses_path(digest), media_type="application/json",
-                            headers={"Cache-Control": "no-store"})
+    def _poses(digest: str) -> Response:
+        return _blind_file(state.pipeline.poses_path(_checked(digest)), "application/json")
 
-    @app.get("/api/study/trials/{trial_id}/l2r/video.mp4")
-    @app.get("/api/study/trials/{trial_id}/finals/{label}/video.mp4")
-    def trial_video(trial_id: str, label: str = "l2r"):
-        digest = _rollout(trial_id, label)
+    def _video(digest: str) -> Response:
         try:
-            path = state.pipeline.video_path(digest, render=True)
+            path = state.pipeline.video_path(_checked(digest), render=True)
         except Exception as exc:  # no GL here, say so rather than 500
             raise ApiError(503, f"the video could not be rendered on this machine: {exc}") from None
-        return FileResponse(path, media_type="video/mp4", headers={"Cache-Control": "no-store"})
+        return _blind_file(path, "video/mp4")
+
+    @app.get("/api/study/trials/{trial_id}/l2r/poses")
+    def l2r_poses(trial_id: str):
+        return _poses(study.l2r_rollout(trial_id))
+
+    @app.get("/api/study/trials/{trial_id}/finals/{label}/poses")
+    def final_poses(trial_id: str, label: str):
+        return _poses(study.final_rollout(trial_id, label))
+
+    @app.get("/api/study/trials/{trial_id}/sets/{set_number}/candidates/{candidate_id}/poses")
+    def candidate_poses(trial_id: str, set_number: int, candidate_id: str):
+        return _poses(study.candidate_rollout(trial_id, set_number, candidate_id))
+
+    @app.get("/api/study/trials/{trial_id}/l2r/video.mp4")
+    def l2r_video(trial_id: str):
+        return _video(study.l2r_rollout(trial_id))
+
+    @app.get("/api/study/trials/{trial_id}/finals/{label}/video.mp4")
+    def final_video(trial_id: str, label: str):
+        return _video(study.final_rollout(trial_id, label))
+
+    @app.get("/api/study/trials/{trial_id}/sets/{set_number}/candidates/{candidate_id}/video.mp4")
+    def candidate_video(trial_id: str, set_number: int, candidate_id: str):
+        return _video(study.candidate_rollout(trial_id, set_number, candidate_id))
 
     return study

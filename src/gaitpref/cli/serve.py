@@ -6,6 +6,7 @@ Describe a behaviour, rank a few candidates, get it. Data (SQLite + rollout file
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from pathlib import Path
@@ -13,6 +14,7 @@ from pathlib import Path
 from gaitpref.language.config import BACKENDS  # stdlib-only module: still a light import
 
 DATA_ENV = "GAITPREF_DATA_DIR"
+LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")  # uvicorn's
 
 
 def default_data_dir() -> Path:
@@ -53,7 +55,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-free-mb", type=int, default=500,
                         help="refuse work that writes rollouts when the data directory's disk "
                              "has less free space than this (default 500 MB)")
-    parser.add_argument("--log-level", default="warning")
+    parser.add_argument("--log-level", default="warning", type=str.lower, choices=LOG_LEVELS,
+                        help="the server's log level (default warning)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,8 +78,14 @@ def run(args: argparse.Namespace) -> int:
         from gaitpref.app.study import load_study
 
         load_study(args.study)  # a bad file fails now, before the models load
+    if args.backend == "openai":  # its config and credentials (no request is sent)
+        from gaitpref.language.config import load_config
+        from gaitpref.language.llm import ChatClient
+
+        ChatClient(load_config(backend="openai"))
     from gaitpref.app.guard import allowed_hosts  # light: stdlib and starlette's types
 
+    sock = listen_socket(args.host, args.port)  # a bad host or a busy port fails now, in one line
     hosts = allowed_hosts(args.host)
     if hosts is None:
         print(f"gaitpref serve: warning: --host {args.host} is not a loopback address: anyone who "
@@ -84,11 +93,14 @@ def run(args: argparse.Namespace) -> int:
               "session whose id they learn (there is no login); keep to a trusted network",
               file=sys.stderr, flush=True)
     os.environ.setdefault("MUJOCO_GL", "egl")
+    # Everything the server writes (database, rollouts, videos, temp folders) is private,
+    # whatever umask it was started with: a session's rollouts are its participant's
+    os.umask(0o077)
     data_dir = (args.data_dir or default_data_dir()).expanduser()
     try:
-        data_dir.mkdir(parents=True, exist_ok=True)
+        data_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError(f"cannot create the data directory {data_dir}: {exc}") from None
+        raise ConfigError(f"cannot create the data directory {data_dir}: {exc.strerror or exc}") from None
     from gaitpref.app.server import MAX_BODY, Settings, create_app
     from gaitpref.app.store import prepare_database
 
@@ -123,8 +135,35 @@ def run(args: argparse.Namespace) -> int:
                             http=deadline_protocol(), timeout_keep_alive=KEEP_ALIVE)
     server = uvicorn.Server(config)
     _announce(server, args.host)
-    server.run()
+    server.run(sockets=[sock])
     return 0
+
+
+def listen_socket(host: str, port: int):
+    """The server's socket, bound now: uvicorn binds after the models load and answers a busy
+    port or an unknown host with a log line and exit code 1 (its Config.bind_socket)."""
+    import socket
+
+    from gaitpref.errors import ConfigError
+
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM,
+                                                             flags=socket.AI_PASSIVE)[0]
+    except (socket.gaierror, UnicodeError, ValueError) as exc:
+        reason = exc.strerror if isinstance(exc, socket.gaierror) else str(exc)
+        raise ConfigError(f"--host {host!r} is not an address of this machine: {reason}") from None
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn does
+        sock.bind(address)
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise ConfigError(f"port {port} on {host} is in use; stop what listens there or "
+                              "give another --port (0 picks a free one)") from None
+        raise ConfigError(f"cannot listen on {host} port {port}: {exc.strerror or exc}") from None
+    sock.set_inheritable(True)
+    return sock
 
 
 def _announce(server, host: str) -> None:
