@@ -258,12 +258,16 @@ class _EchoingLLM(BaseHTTPRequestHandler):
     headers included (some proxies and servers do)."""
 
     status = 400
+    body: bytes | None = None  # sent as it is (with a 200: an answer off the protocol)
+    seen: list[str] = []  # the headers of each request
 
     def do_POST(self):
         self.rfile.read(int(self.headers.get("content-length") or 0))
         echo = "; ".join(f"{k}: {v}" for k, v in self.headers.items())
-        body = json.dumps({"error": {"message": f"bad request to {self.path}, headers {echo}",
-                                     "type": "invalid_request_error"}}).encode()
+        type(self).seen.append(echo)
+        body = type(self).body or json.dumps(
+            {"error": {"message": f"bad request to {self.path}, headers {echo}",
+                       "type": "invalid_request_error"}}).encode()
         self.send_response(type(self).status)
         self.send_header("content-type", "application/json")
         self.send_header("content-length", str(len(body)))
@@ -287,7 +291,7 @@ def echoing_llm():
 def test_an_llm_error_never_puts_credentials_in_the_502(tmp_path, echoing_llm):
     port = echoing_llm.server_address[1]
     env = {"OPENAI_API_KEY": KEY, "GAITPREF_LLM_CACHE": "off", "GAITPREF_LLM_MAX_RETRIES": "0",
-           "GAITPREF_LLM_BASE_URL": f"http://pupper:{PASSWORD}@127.0.0.1:{port}/v1"}
+           "GAITPREF_LLM_BASE_URL": f"http://127.0.0.1:{port}/v1"}
     srv = Server(tmp_path / "data", extra=["--backend", "openai"], env=env).start()
     try:
         with srv.client() as c:
@@ -297,10 +301,53 @@ def test_an_llm_error_never_puts_credentials_in_the_502(tmp_path, echoing_llm):
                 assert r.status_code == 502, r.text
                 message = r.json()["error"]
                 assert "language backend" in message
-                for secret in (KEY, KEY[:12], PASSWORD, "Bearer", "uthorization"):
+                for secret in (KEY, KEY[:12], "Bearer", "uthorization"):
                     assert secret not in r.text, (secret, r.text)
+            # a 200 that is not JSON, and one of the wrong shape: 502, no traceback
+            for status, body in ((200, b"<html>gateway</html>"), (200, b'{"choices": "none"}')):
+                _EchoingLLM.status, _EchoingLLM.body = status, body
+                r = c.post("/api/sessions", json={"description": "a calm dog", "n": 2})
+                assert r.status_code == 502, r.text
+                assert "no usable answer" in r.json()["error"]
+    finally:
+        _EchoingLLM.status, _EchoingLLM.body = 400, None
+        srv.stop()
+    log = srv.log.read_text()
+    assert "Traceback" not in log and "internal error" not in log, log[-2000:]
+    assert KEY not in log and "chat-completions protocol" in log
+
+
+def test_basic_credentials_in_the_url_are_sent_as_basic_and_never_shown(tmp_path, echoing_llm):
+    import base64
+
+    port = echoing_llm.server_address[1]
+    basic = base64.b64encode(f"pupper:{PASSWORD}".encode()).decode()
+    env = {"GAITPREF_LLM_CACHE": "off", "GAITPREF_LLM_MAX_RETRIES": "0",
+           "GAITPREF_LLM_BASE_URL": f"http://pupper:{PASSWORD}@127.0.0.1:{port}/v1"}
+    srv = Server(tmp_path / "data", extra=["--backend", "openai"], env=env).start()
+    try:
+        with srv.client() as c:
+            _EchoingLLM.status = 400
+            r = c.post("/api/sessions", json={"description": "a happy dog", "n": 2})
+            assert r.status_code == 502, r.text
     finally:
         srv.stop()
+    assert f"Basic {basic}" in _EchoingLLM.seen[-1]  # what the LLM server was sent
+    for text in (r.text, srv.log.read_text()):
+        for secret in (basic, PASSWORD, f"pupper:{PASSWORD}"):
+            assert secret not in text, (secret, text[-500:])
+
+
+def test_credentials_in_the_url_beside_a_key_are_refused_at_start(tmp_path):
+    env = {**os.environ, "OPENAI_API_KEY": KEY,
+           "GAITPREF_LLM_BASE_URL": f"http://pupper:{PASSWORD}@127.0.0.1:9/v1"}
+    proc = subprocess.run([sys.executable, "-m", "gaitpref.cli.main", "serve", "--port", "0",
+                           "--backend", "openai", "--data-dir", str(tmp_path / "data")],
+                          capture_output=True, text=True, timeout=120, env=env)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert "one Authorization header" in lines[0]
+    assert PASSWORD not in proc.stderr and KEY not in proc.stderr
 
 
 def test_sessions_and_disk_are_capped(tmp_path):
@@ -398,3 +445,110 @@ def test_compute_queue_is_bounded_and_reads_stay_quick(tmp_path):
             assert c.post("/api/sessions", json={"description": "a patient dog", "n": 2}).status_code == 201
     finally:
         srv.stop()
+
+
+# issue 20 ---------------------------------------------------------------------------------------
+def _saved_behaviour(client, name: str) -> tuple[str, str]:
+    session = client.post("/api/sessions", json={"description": "a tidy dog", "n": 2}).json()
+    sid, ids = session["session_id"], [c["id"] for c in session["candidates"]]
+    assert client.post(f"/api/sessions/{sid}/ranking", json={"order": [[ids[0]], [ids[1]]]}).status_code == 200
+    r = client.post("/api/behaviours", json={"name": name, "session_id": sid})
+    assert r.status_code == 201, r.text
+    return r.json()["id"], sid
+
+
+def test_the_two_500s_a_surrogate_key_and_a_non_latin1_export(server, client):
+    """A lone surrogate as a behaviour's session key (PATCH, DELETE) could not be encoded for
+    the key comparison; a name with letters outside Latin-1 could not be put in the export's
+    Content-Disposition. Both were 500s."""
+    offset = server.log.stat().st_size
+    name = "Хвост 小狗 ünï dog"
+    bid, sid = _saved_behaviour(client, name)
+    for method, body in (("PATCH", '{"name": "x", "session_id": "\\ud800"}'),
+                         ("DELETE", '{"session_id": "\\udfff%s"}' % sid)):
+        r = client.request(method, f"/api/behaviours/{bid}", content=body.encode(),
+                           headers={"content-type": "application/json"})
+        assert r.status_code == 400, (method, r.text)
+        assert "session_id" in r.json()["error"] and "surrogate" in r.json()["error"]
+    r = client.get(f"/api/behaviours/{bid}/export")
+    assert r.status_code == 200, r.text
+    disposition = r.headers["content-disposition"]
+    assert 'filename="____' in disposition and disposition.isascii()
+    from urllib.parse import unquote
+
+    assert unquote(disposition.split("filename*=UTF-8''")[1]) == name + ".json"
+    assert r.json()["name"] == name
+    assert client.get(f"/api/behaviours/{bid}").json()["name"] == name  # left as it was
+    log = _log_after(server, offset)
+    assert "Traceback" not in log and "internal error" not in log, log[-2000:]
+
+
+def test_the_data_directory_is_private_under_umask_000(tmp_path):
+    old = os.umask(0)
+    try:
+        srv = Server(tmp_path / "harness", extra=["--data-dir", str(tmp_path / "private")]).start()
+    finally:
+        os.umask(old)
+    try:
+        with srv.client() as c:
+            assert c.post("/api/sessions", json={"description": "a private dog", "n": 2}).status_code == 201
+    finally:
+        srv.stop()
+    root = tmp_path / "private"
+    paths = [root, *root.rglob("*")]
+    assert any(p.suffix == ".json" for p in paths) and any("sqlite" in p.name for p in paths)
+    loose = {str(p.relative_to(tmp_path)): oct(p.stat().st_mode & 0o777) for p in paths
+             if p.stat().st_mode & 0o077}
+    assert not loose, loose
+    assert root.stat().st_mode & 0o777 == 0o700
+
+
+def _serve(*args, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gaitpref.cli.main", "serve", *args],
+                          capture_output=True, text=True, timeout=120, env=env)
+
+
+@pytest.mark.parametrize("case", ["unknown host", "foreign address", "busy port", "damaged db",
+                                  "fifo db", "log level"])
+def test_serve_start_up_errors_are_one_line_exit_2(tmp_path, case):
+    data = ["--data-dir", str(tmp_path / "data")]
+    holder = None
+    if case == "unknown host":
+        args = ["--host", "no-such-host.invalid", "--port", "0"]
+    elif case == "foreign address":  # TEST-NET-1: not an address of this machine
+        args = ["--host", "192.0.2.1", "--port", "0"]
+    elif case == "busy port":
+        holder = socket.socket()
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        args = ["--port", str(holder.getsockname()[1])]
+    elif case == "damaged db":
+        bad = tmp_path / "damaged.sqlite3"
+        import sqlite3
+
+        conn = sqlite3.connect(bad)
+        conn.execute("CREATE TABLE t (x TEXT)")
+        conn.executemany("INSERT INTO t VALUES (?)", [("x" * 500,)] * 200)
+        conn.commit()
+        conn.close()
+        raw = bytearray(bad.read_bytes())
+        raw[4096:8192] = os.urandom(4096)  # a page torn, the header intact
+        bad.write_bytes(bytes(raw))
+        args = ["--port", "0", "--db", str(bad)]
+    elif case == "fifo db":
+        os.mkfifo(tmp_path / "fifo.sqlite3")
+        args = ["--port", "0", "--db", str(tmp_path / "fifo.sqlite3")]
+    else:
+        args = ["--port", "0", "--log-level", "loud"]
+    t0 = time.monotonic()
+    try:
+        proc = _serve(*args, *data)
+    finally:
+        if holder is not None:
+            holder.close()
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith("gaitpref serve: error: ")
+    assert time.monotonic() - t0 < 30  # before the models load
+    assert "ready" not in proc.stdout

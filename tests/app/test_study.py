@@ -133,7 +133,12 @@ def test_study_is_blinded_and_a_done_trial_is_closed(server, client):
         {k: views[1][k] for k in ("kind", "backend", "policy")}
 
     for s in trial["sets"]:
-        assert all(c["rationale"] == "" for c in s["candidates"])
+        # a candidate is an id, a label and trial URLs: no omega, words, summary or rationale
+        # (the prior's cluster, random ones do not) and no rollout hash
+        for c in s["candidates"]:
+            assert set(c) == {"id", "label", "index", "video_url", "poses_url", "mp4_url"}, c
+            assert c["poses_url"].startswith(f"/api/study/trials/{tid}/sets/{s['set']}/candidates/")
+            _assert_blind_response(client.get(c["poses_url"]))
         ids = [c["id"] for c in s["candidates"]]
         r = client.post(f"/api/study/trials/{tid}/sets/{s['set']}/ranking",
                         json={"order": [[i] for i in ids]})
@@ -156,17 +161,19 @@ def test_study_is_blinded_and_a_done_trial_is_closed(server, client):
         assert not [h for h in hashes if h in text]
         assert not [w for w in BLINDING_WORDS if w in text]
     # L2R is the prior's best guess, which the offline prior puts first among its candidates: with
-    # the gait controller (batch-independent) its rollout is that candidate's, so its hash is in
-    # the set's own URL. Nothing after the sets may carry it: not a ranking, the feedback or a final
-    for text in seen[1:]:
+    # the gait controller (batch-independent) its rollout is that candidate's; no answer, the
+    # sets' included, carries its hash
+    for text in seen:
         assert row["l2r_rollout"] not in text
+    # the L2R URL closes with the finals: it cannot be fetched beside them to compare
+    assert client.get(trial["l2r"]["poses_url"]).status_code == 409
     # each blinded label plays its method's rollout
     method_rollout = {"LGPL": results[row["lgpl_session"]][-1], "PL": results[row["pl_session"]][-1],
                       "L2R": row["l2r_rollout"], "L2RF": row["l2rf_rollout"]}
     for label, method in zip(("1", "2", "3", "4"), json.loads(row["final_order"])):
         b = next(b for b in finals["behaviours"] if b["label"] == label)
         played = client.get(b["video_url"])
-        assert played.status_code == 200
+        _assert_blind_response(played)
         assert played.content == client.get(f"/api/rollouts/{method_rollout[method]}/poses").content
 
     ratings = {"ratings": {"1": 6, "2": 4, "3": 2, "4": 1}, "best": "1"}
@@ -191,3 +198,63 @@ def test_study_is_blinded_and_a_done_trial_is_closed(server, client):
         assert client.post(f"/api/sessions/{sid}/refine", json={}).status_code == 409
     after, results_after = _trial_row(server, tid)
     assert after == done and results_after == results
+
+
+def _assert_blind_response(r) -> None:
+    """A trial URL's answer: nothing that gives it an identity shared with another URL."""
+    assert r.status_code == 200, r.text[:300]
+    for header in ("etag", "last-modified", "content-location"):
+        assert header not in r.headers, (header, r.headers)
+    assert r.headers["cache-control"] == "no-store"
+
+
+def _count(server, sql: str, args=()) -> int:
+    conn = sqlite3.connect(f"file:{server.data_dir / 'gaitpref.sqlite3'}?mode=ro", uri=True)
+    try:
+        return conn.execute(sql, args).fetchone()[0]
+    finally:
+        conn.close()
+
+
+def test_a_ranking_that_loses_the_race_to_the_finals_is_409_and_changes_nothing(server, client):
+    """A set ranked again while the simulator works, the finals shown meanwhile: the ranking's
+    result would change a final after it was shown (and rated). It is refused and dropped."""
+    import threading
+    import time
+
+    trial = client.post("/api/study/trials", json={"participant": "p9",
+                                                   "description": "a fearful dog"}).json()
+    tid = trial["trial_id"]
+    for s in trial["sets"]:
+        _rank_all(client, tid, s)
+    assert client.post(f"/api/study/trials/{tid}/feedback", json={"text": "slower"}).status_code == 200
+    row, results = _trial_row(server, tid)
+    rankings_sql = "SELECT COUNT(*) FROM rankings WHERE session_id IN (?, ?)"
+    sessions = (row["lgpl_session"], row["pl_session"])
+    before = _count(server, rankings_sql, sessions)
+
+    s = trial["sets"][0]
+    late: dict = {}
+
+    def rank_again():
+        with server.client() as c:
+            late["r"] = c.post(f"/api/study/trials/{tid}/sets/{s['set']}/ranking",
+                               json={"order": [[c_["id"]] for c_ in reversed(s["candidates"])]})
+
+    thread = threading.Thread(target=rank_again)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while _count(server, rankings_sql, sessions) == before:  # it is in: being fitted now
+        assert time.monotonic() < deadline and thread.is_alive(), "the ranking never came in"
+        time.sleep(0.02)
+    finals = client.get(f"/api/study/trials/{tid}/finals")
+    assert finals.status_code == 200, finals.text
+    shown = {b["label"]: client.get(b["poses_url"]).content for b in finals.json()["behaviours"]}
+    thread.join(timeout=120)
+    assert late["r"].status_code == 409, late["r"].text
+    assert "not kept" in late["r"].json()["error"]
+    # nothing changed: the ranking dropped, no new result, the finals play what they showed
+    assert _count(server, rankings_sql, sessions) == before
+    assert _trial_row(server, tid)[1] == results
+    again = client.get(f"/api/study/trials/{tid}/finals").json()
+    assert {b["label"]: client.get(b["poses_url"]).content for b in again["behaviours"]} == shown
