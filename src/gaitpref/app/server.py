@@ -46,6 +46,7 @@ from gaitpref.app.views import (behaviour_json, candidate_fields, candidate_json
                                 relative_json, result_fields, result_json)
 from gaitpref.errors import GaitprefError
 from gaitpref.language.base import MAX_DESCRIPTION
+from gaitpref.preference.ranking import Ranking
 from gaitpref.task.omega import COMPONENTS, Omega
 
 log = logging.getLogger("gaitpref.app")
@@ -214,9 +215,7 @@ def check_order(order: list[list[str]], ids: list[str]) -> list[list[int]]:
     if missing:
         raise ApiError(400, f"the ranking is incomplete: {', '.join(missing)} not ranked; "
                             "rank every candidate of the round")
-    if len(groups) == 1:
-        raise ApiError(400, "the ranking ties every candidate, which says nothing to learn from; "
-                            "order at least two groups")
+    Ranking(tuple(map(tuple, groups))).check_informative("candidate")  # a RankingError: 400
     return groups
 
 

@@ -13,7 +13,6 @@ learn_s=...`. Targets are for a quiet machine; load from other processes shows u
 
 from __future__ import annotations
 
-import argparse
 import os
 import socket
 import statistics
@@ -34,19 +33,26 @@ def _free_port() -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="gaitpref bench app", description=__doc__.split("\n")[0])
-    parser.add_argument("--runs", type=int, default=5)
-    parser.add_argument("-n", type=int, default=4, help="candidates per round (default 4)")
-    parser.add_argument("--seconds", type=float, default=10.0, help="rollout length (default 10)")
+    from gaitpref.app.requests import N_MAX, N_MIN
+    from gaitpref.cli.checks import bounded
+    from gaitpref.cli.main import Parser
+    from gaitpref.errors import ConfigError
+
+    parser = Parser(prog="gaitpref bench app", description=__doc__.split("\n")[0])
+    parser.add_argument("--runs", type=bounded(int, 1, len(DESCRIPTIONS)), default=5)
+    parser.add_argument("-n", type=bounded(int, N_MIN, N_MAX), default=4, help="candidates per round (default 4)")
+    parser.add_argument("--seconds", type=bounded(float, 0.5, 60), default=10.0, help="rollout length (default 10)")
     parser.add_argument("--no-videos", action="store_true",
                         help="serve without background MP4 rendering")
     args = parser.parse_args(argv)
-    if not 1 <= args.runs <= len(DESCRIPTIONS):
-        parser.error(f"--runs must be in [1, {len(DESCRIPTIONS)}]")
 
     import json
 
-    import httpx
+    try:
+        import httpx  # the HTTP client of the test extra, not of the app
+    except ModuleNotFoundError:
+        raise ConfigError("bench app needs httpx, a test dependency: install it with "
+                          "`scripts/install --test` (or pip install 'gaitpref[test]')") from None
 
     def streamed(c, path: str, body: dict) -> tuple[float, dict]:
         """POST as the page does; (seconds to the first "preview" event, the final answer)."""

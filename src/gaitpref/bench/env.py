@@ -4,7 +4,6 @@ same run."""
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
@@ -50,8 +49,11 @@ def ant(num_envs: int, seconds: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="gaitpref bench env")
-    parser.add_argument("--seconds", type=float, default=5.0, help="time per measurement")
+    from gaitpref.cli.checks import bounded
+    from gaitpref.cli.main import Parser
+
+    parser = Parser(prog="gaitpref bench env")
+    parser.add_argument("--seconds", type=bounded(float, 0.1, 600), default=5.0, help="time per measurement")
     args = parser.parse_args(argv or [])
     figures = {}
     for batch in (1, 64, 256):

@@ -9,21 +9,31 @@ L-BFGS-B run, their Laplace evidence and P(gait)). The last line is
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="gaitpref bench learn", description=__doc__.split("\n")[0])
+    from gaitpref.cli.checks import bounded, non_negative_int
+    from gaitpref.cli.main import Parser
+    from gaitpref.preference.ranking import MAX_ROLLOUTS
+
+    parser = Parser(prog="gaitpref bench learn", description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", default="4,8,12", help="numbers of ranked rollouts")
-    parser.add_argument("--seconds", type=float, default=10.0, help="rollout length (10 s = 500 steps)")
-    parser.add_argument("--k", type=int, default=50, help="segment length")
-    parser.add_argument("--repeats", type=int, default=5, help="timed fits per size (median)")
-    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1: these tensors are too small to gain from more)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seconds", type=bounded(float, 2, 60), default=10.0, help="rollout length (10 s = 500 steps)")
+    parser.add_argument("--k", type=bounded(int, 1, 1000), default=50, help="segment length")
+    parser.add_argument("--repeats", type=bounded(int, 1, 1000), default=5, help="timed fits per size (median)")
+    parser.add_argument("--threads", type=bounded(int, 1, 256), default=1, help="torch intra-op threads (1: these tensors are too small to gain from more)")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     args = parser.parse_args(argv)
-    sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+    try:
+        sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+    except ValueError:
+        sizes = []
+    if not sizes or not all(2 <= s <= MAX_ROLLOUTS for s in sizes):
+        parser.error(f"--sizes must be integers in [2, {MAX_ROLLOUTS}] separated by commas, got {args.sizes!r}")
+    if args.k * 0.02 >= args.seconds:  # 50 Hz: a segment must fit in the rollout
+        parser.error(f"--k {args.k} steps is longer than a {args.seconds:g} s rollout")
 
     import numpy as np
     import torch

@@ -4,16 +4,18 @@ last line `train_steps_per_s=<x>`."""
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="gaitpref bench train")
-    parser.add_argument("--envs", type=int, default=256)
-    parser.add_argument("--iterations", type=int, default=4, help="measured PPO iterations")
-    parser.add_argument("--steps-per-env", type=int, default=24)
+    from gaitpref.cli.checks import bounded
+    from gaitpref.cli.main import Parser
+
+    parser = Parser(prog="gaitpref bench train")
+    parser.add_argument("--envs", type=bounded(int, 1, 8192), default=256)
+    parser.add_argument("--iterations", type=bounded(int, 1, 1000), default=4, help="measured PPO iterations")
+    parser.add_argument("--steps-per-env", type=bounded(int, 1, 1000), default=24)
     args = parser.parse_args(argv or [])
     from threadpoolctl import threadpool_limits
 
@@ -24,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
 
     n = args.envs * args.steps_per_env
     cfg = TrainConfig(algorithm="ppo", total_steps=n, num_envs=args.envs, save_interval=10**9,
-                      ppo=PPOSettings(num_steps_per_env=args.steps_per_env))
+                      ppo=PPOSettings(num_steps_per_env=args.steps_per_env)).validate()
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, tmp, progress=False)
         try:

@@ -21,6 +21,21 @@ def non_negative_int(text: str) -> int:
     return value
 
 
+def bounded(kind: type, lo: float, hi: float):
+    """argparse type of a number in [lo, hi] (finite: NaN and inf fail every comparison)."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except (TypeError, ValueError, OverflowError):
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'} "
+                                             f"in [{lo:g}, {hi:g}], got {text!r}")
+        return value
+    parse.__name__ = kind.__name__  # argparse names the type in its own messages
+    return parse
+
+
 def _writable_folder(path: Path) -> str | None:
     """Make `path` (and missing parents) and write a file in it; the reason it cannot be, or
     None. Folders made here are removed again when it fails."""
@@ -62,6 +77,8 @@ def prepare_output_file(path: Path, flag: str) -> Path:
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{flag} {path} is a folder; give a file name")
+    if path.exists() and not path.is_file():  # a FIFO would block the write at the very end
+        raise ConfigError(f"{flag} {path} is not a regular file; give a file name")
     reason = _writable_folder(path.parent)
     if reason:
         raise ConfigError(f"{flag} {path} cannot be written: {reason}")

@@ -22,6 +22,8 @@ def run(args: argparse.Namespace) -> int:
     text = args.omega_option if args.omega_option is not None else args.omega
     if text is None or (args.omega_option is not None and args.omega is not None):
         raise OmegaError("give omega once: `gaitpref deploy 0.25,0.15,1,0,0` or `--omega=-0.25,0,1,0,0`")
-    command = robot_command(text)
+    from gaitpref.task.omega import Omega
+
+    command = robot_command(Omega.parse(text).check_gait())  # no gait weight: refused, not a trot
     print(json.dumps(command.to_json(), indent=2) if args.json else command.text())
     return 0

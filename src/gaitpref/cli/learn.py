@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from gaitpref.preference.ranking import parse_ranking
 
     n = len(args.rollouts)
-    ranking = parse_ranking(args.ranking, n)  # validate before loading anything heavy
+    ranking = parse_ranking(args.ranking, n).check_informative()  # before loading anything heavy
     config = _config(args)
     if args.seconds is not None and not 0.1 <= args.seconds <= 600:
         raise ConfigError(f"--seconds must be between 0.1 and 600, got {args.seconds:g}")

@@ -100,6 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     except GaitprefError as exc:
         print(f"gaitpref {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the file system refused a path given (too long a name, no room...)
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"gaitpref {args.command}: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"gaitpref {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -35,7 +35,7 @@ def load_trials(db: Path) -> list[dict]:
 
     if not db.is_file():
         raise ConfigError(f"no database at {db}")
-    conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    conn = sqlite3.connect(db.resolve().as_uri() + "?mode=ro", uri=True)
     try:
         rows = conn.execute("SELECT participant, description, ratings, best FROM study_trials "
                             "WHERE completed IS NOT NULL ORDER BY created").fetchall()
@@ -43,8 +43,19 @@ def load_trials(db: Path) -> list[dict]:
         raise ConfigError(f"{db} has no user-study results ({exc})") from None
     finally:
         conn.close()
-    return [{"participant": p, "description": d, "ratings": json.loads(r), "best": b}
-            for p, d, r, b in rows]
+    trials = []
+    for p, d, r, b in rows:
+        try:
+            ratings = json.loads(r)
+        except (TypeError, ValueError):
+            ratings = None
+        if not (isinstance(ratings, dict) and all(
+                m in COLUMNS and isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 7
+                for m, v in ratings.items()) and b in ratings):
+            raise ConfigError(f"{db}: a completed trial of participant {p!r} holds malformed ratings "
+                              f"{str(r)[:80]!r} (best {b!r})")
+        trials.append({"participant": p, "description": d, "ratings": ratings, "best": b})
+    return trials
 
 
 def summarise(trials: list[dict]) -> dict[str, dict]:
@@ -114,12 +125,16 @@ def plot(stats: dict[str, dict], path: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     from gaitpref.errors import ConfigError
 
+    from gaitpref.cli.checks import prepare_output_file
+
     trials = load_trials(args.db)
     if not trials:
         raise ConfigError(f"{args.db} has no completed user-study trials")
+    out = prepare_output_file(args.plot or args.db.parent / "study-report.png", "--plot")
+    if out.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg", ".jpeg"):
+        raise ConfigError(f"--plot {out} must end in .png, .pdf, .svg or .jpg (the format is its suffix)")
     stats = summarise(trials)
     print(format_table(stats, len(trials), len({t["participant"] for t in trials})))
-    out = args.plot or args.db.parent / "study-report.png"
     plot(stats, out)
     print(f"\nplot: {out}")
     return 0

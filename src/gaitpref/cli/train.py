@@ -4,12 +4,13 @@ the gait controller, or PPO (rsl-rl-lib) on the reward, as the config's `algorit
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import signal
 import sys
 from pathlib import Path
 
-from gaitpref.cli.checks import non_negative_int
+from gaitpref.cli.checks import non_negative_int, prepare_output_dir
 from gaitpref.errors import ConfigError
 
 
@@ -30,6 +31,8 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and value < 1:
             raise ConfigError(f"--{name} must be >= 1, got {value}")
+    if args.max_minutes is not None and not 0 < args.max_minutes < math.inf:
+        raise ConfigError(f"--max-minutes must be a positive number of minutes, got {args.max_minutes}")
     from gaitpref.train.config import TrainConfig
 
     if args.resume is not None:
@@ -48,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         changes["seed"] = args.seed
     config = config.replace(**changes).validate()
     out = args.out or (_run_dir(args.resume) if args.resume else Path("runs/train"))
+    prepare_output_dir(out, "--out")  # before training: it writes there only at its checkpoints
     from threadpoolctl import threadpool_limits
 
     from gaitpref.train.runner import make_trainer
@@ -62,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     # started with `&` from a script ignores SIGINT, so SIGTERM is how such runs are stopped
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        max_s = args.max_minutes * 60 if args.max_minutes else None
+        max_s = args.max_minutes * 60 if args.max_minutes is not None else None
         figures = trainer.learn(max_seconds=max_s)
     finally:
         trainer.close()

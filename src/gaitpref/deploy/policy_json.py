@@ -171,6 +171,9 @@ def load_policy(source: Path | str | dict, params: ControllerParams = Controller
     # neural_controller on_init: metadata over the yaml parameters
     kps = _scalar_broadcast(doc, name, "kp", params.kps)
     kds = _scalar_broadcast(doc, name, "kd", params.kds)
+    for key, gains in (("kp", kps), ("kd", kds)):
+        if gains and min(gains) < 0:  # a negative gain pushes the joint away from its target
+            raise PolicyJsonError(f"{name}: '{key}' must not be negative, got {gains[0]:g}")
     scales = _mixed(doc, name, "action_scale", params.action_scales)
     default = _vector(doc, name, "default_joint_pos", params.default_joint_pos)
     lower = _vector(doc, name, "joint_lower_limits", params.joint_lower_limits)

@@ -35,8 +35,9 @@ class OracleUser:
     weights: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
-        if self.rationality is not None and not (self.rationality > 0):
-            raise ConfigError(f"rationality must be positive (or None), got {self.rationality!r}")
+        if self.rationality is not None and not (0 < self.rationality < math.inf):
+            raise ConfigError(f"rationality must be positive and finite (or None, a perfect chooser), "
+                              f"got {self.rationality!r}")
         if not (0.0 <= self.mistake_rate <= 1.0):
             raise ConfigError(f"mistake rate must be in [0, 1], got {self.mistake_rate!r}")
 

@@ -63,6 +63,14 @@ class Ranking:
     def is_strict(self) -> bool:
         return all(len(g) == 1 for g in self.groups)
 
+    def check_informative(self, what: str = "rollout") -> "Ranking":
+        """The ranking, if it orders something: one group ties everything, which a person's
+        ranking (the CLI's, the app's) should not silently be."""
+        if len(self.groups) == 1:
+            raise RankingError(f"the ranking ties every {what}, which says nothing to learn from; "
+                               "order at least two groups")
+        return self
+
     def rank_of(self) -> np.ndarray:
         """(n,) group position of every index: 0 = best."""
         out = np.empty(self.n, dtype=np.int64)

@@ -34,6 +34,9 @@ from gaitpref.errors import ConfigError
 MODES = ("all", "grid", "random")
 
 
+MAX_SAMPLES = 1 << 16  # random segment pairs per trajectory pair (64 by default)
+
+
 @dataclass(frozen=True)
 class SegmentSpec:
     k: int = 50  # segment length, control steps
@@ -50,6 +53,8 @@ class SegmentSpec:
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 1:
                 raise ConfigError(f"segment {name} must be a positive integer, got {value!r}")
+        if self.samples > MAX_SAMPLES:  # each is a comparison per pair: more would never end
+            raise ConfigError(f"segment samples must be at most {MAX_SAMPLES}, got {self.samples}")
         if not isinstance(self.skip, (int, np.integer)) or self.skip < 0:
             raise ConfigError(f"segment skip must be a non-negative integer, got {self.skip!r}")
 
