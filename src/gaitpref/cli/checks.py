@@ -60,6 +60,19 @@ def _writable_folder(path: Path) -> str | None:
     return None
 
 
+def _refused(check):
+    """A check whose path the file system refuses outright (a name over NAME_MAX, a path over
+    PATH_MAX: pathlib's exists() raises for those) says so with its flag."""
+    def checked(path: Path, flag: str) -> Path:
+        try:
+            return check(path, flag)
+        except OSError as exc:
+            raise ConfigError(f"{flag} {path} cannot be written: {exc.strerror or exc}") from None
+    checked.__doc__ = check.__doc__
+    return checked
+
+
+@_refused
 def prepare_output_dir(path: Path, flag: str) -> Path:
     """Make the output folder now and check a file can be written in it, so that a bad `--out`
     fails before the work instead of after it."""
@@ -72,6 +85,7 @@ def prepare_output_dir(path: Path, flag: str) -> Path:
     return path
 
 
+@_refused
 def prepare_output_file(path: Path, flag: str) -> Path:
     """The same for an output file: its folder is made and writable, and it is no folder."""
     path = Path(path)

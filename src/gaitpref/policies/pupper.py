@@ -237,7 +237,9 @@ def load_pupper_checkpoint(path) -> dict:
         raise ConfigError(f"checkpoint {str(path)!r} is not a regular file")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
+    except pickle.UnpicklingError as exc:
+        if "GLOBAL" not in str(exc):  # the restricted unpickler met bytes, not a class to build
+            raise ConfigError(f"checkpoint {str(path)!r} is not readable: not a torch checkpoint") from None
         raise ConfigError(f"checkpoint {str(path)!r} refused: it holds objects other than tensors and "
                           "plain data, which loading could run as code; it was not loaded") from None
     except Exception as exc:  # noqa: BLE001  (any unreadable file)

@@ -55,8 +55,8 @@ class StudyConfig:
             raise ConfigError("--seeds must be at least 1")
         if not 0.0 <= self.noise < 0.5:
             raise ConfigError(f"--noise is a mistake rate in [0, 0.5), got {self.noise}")
-        if self.jobs < 1:
-            raise ConfigError("--jobs must be at least 1")
+        if not 1 <= self.jobs <= 256:  # a worker process each: more would exhaust the machine
+            raise ConfigError(f"--jobs must be from 1 to 256, got {self.jobs}")
         if self.policy not in ("controller", "learned"):
             raise ConfigError(f"--policy must be controller or learned, got {self.policy!r}")
 

@@ -25,8 +25,8 @@ import numpy as np
 import torch
 
 from gaitpref.errors import ConfigError
-from gaitpref.policies.pupper import PupperNet, load_pupper_checkpoint, net_from_checkpoint,
-                                      save_pupper_checkpoint, training_state
+from gaitpref.policies.pupper import (PupperNet, load_pupper_checkpoint, net_from_checkpoint,
+                                      save_pupper_checkpoint, training_state)
 from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
