@@ -144,8 +144,9 @@ def test_an_echoed_api_key_or_url_password_never_reaches_the_error(cache_dir, ch
                                                                    base_url_userinfo):
     chat_server.queue(Reply(status=400, content="unsupported parameter", echo_auth=True))
     url = chat_server.base_url.replace("http://", "http://" + base_url_userinfo)
+    # a URL's user:password is sent as Basic only where no key is set (both at once: refused)
     out = gaitpref("a dog", "--backend", "openai", "--base-url", url, "--no-cache",
-                   cache_dir=cache_dir, OPENAI_API_KEY=SECRET_KEY)
+                   cache_dir=cache_dir, OPENAI_API_KEY="" if base_url_userinfo else SECRET_KEY)
     assert chat_server.requests  # the server did see (and echo) the key
     assert out.returncode == 2
     assert_one_line_error(out.stderr, "refused the request (HTTP 400)")
@@ -154,6 +155,16 @@ def test_an_echoed_api_key_or_url_password_never_reaches_the_error(cache_dir, ch
     assert "Authorization: Bearer ***" in out.stderr or "Authorization: Basic ***" in out.stderr
     if base_url_userinfo:
         assert "http://***@127.0.0.1" in out.stderr
+        assert chat_server.requests[0]["auth"].startswith("Basic ")
+
+
+def test_a_url_password_beside_a_key_is_refused_before_any_request(cache_dir, chat_server):
+    url = chat_server.base_url.replace("http://", "http://alice:hunter2-pw@")
+    out = gaitpref("a dog", "--backend", "openai", "--base-url", url, "--no-cache",
+                   cache_dir=cache_dir, OPENAI_API_KEY=SECRET_KEY)
+    assert out.returncode == 2 and not chat_server.requests
+    assert_one_line_error(out.stderr, "one Authorization header")
+    assert "hunter2" not in out.stderr and "SECRET" not in out.stderr
 
 
 def test_url_credentials_are_not_stored_in_the_cache_nor_printed(cache_dir, chat_server):
