@@ -142,16 +142,9 @@ def _refuse_constant(name: str):
 
 def read_json(path: Path | str) -> dict:
     """The file's top-level object; unreadable files and non-JSON are PolicyJsonError."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise PolicyJsonError(f"cannot read policy JSON {str(path)!r}: {exc.strerror or exc}") from None
-    try:
-        doc = json.loads(text, parse_constant=_refuse_constant)
-    except ValueError as exc:
-        raise PolicyJsonError(f"{path.name}: not valid JSON: {exc}") from None
-    return doc
+    from gaitpref.files import load_json
+
+    return load_json(path, "policy JSON", PolicyJsonError, parse_constant=_refuse_constant)
 
 
 def load_policy(source: Path | str | dict, params: ControllerParams = ControllerParams()) -> RobotPolicy:
@@ -178,6 +171,9 @@ def load_policy(source: Path | str | dict, params: ControllerParams = Controller
     # neural_controller on_init: metadata over the yaml parameters
     kps = _scalar_broadcast(doc, name, "kp", params.kps)
     kds = _scalar_broadcast(doc, name, "kd", params.kds)
+    for key, gains in (("kp", kps), ("kd", kds)):
+        if gains and min(gains) < 0:  # a negative gain pushes the joint away from its target
+            raise PolicyJsonError(f"{name}: '{key}' must not be negative, got {gains[0]:g}")
     scales = _mixed(doc, name, "action_scale", params.action_scales)
     default = _vector(doc, name, "default_joint_pos", params.default_joint_pos)
     lower = _vector(doc, name, "joint_lower_limits", params.joint_lower_limits)
