@@ -209,3 +209,40 @@ def test_gait_probes_cover_the_gaits_the_neighbours_leave_possible(prior):
     assert not any(c.source == "gait-probe" for c in old.propose_detailed(text, 4, seed=0).candidates)
     with pytest.raises(ValueError, match="gait_cover"):
         dataclasses.replace(prior.settings, gait_cover="some")
+
+
+@pytest.mark.parametrize("description, direction, head", [
+    ("a nervous rescue dog creeping forward", 1, 0),  # nearest entries back away
+    ("a shy dog walking towards its owner", 1, 0),
+    ("a happy dog backing away from the door", -1, 0),  # nearest entries move forward
+    ("a tired dog with its head hanging low", 0, -1),
+    ("a scared dog stepping forward with its head held high", 1, 1),
+])
+def test_stated_direction_and_head_hold_for_every_candidate(prior, description, direction, head):
+    """Words a description says outright (feedback.stated_cues) hold for all candidates, not
+    only for what the embedding finds near them."""
+    from gaitpref.language.feedback import stated_cues
+
+    assert stated_cues(description) == (direction, head)
+    s = prior.settings
+    for n in (4, 8):
+        omegas = prior.propose(description, n, seed=3)
+        assert len(set(omegas)) == n
+        if direction:
+            assert all(o.velocity * direction >= s.min_stated_speed for o in omegas), omegas
+        if head:
+            assert all(o.pitch * head >= s.min_stated_pitch for o in omegas), omegas
+    # the unturned library disagrees, so the words did it
+    raw = prior.library.nearest(description, prior.embedder, 8)
+    assert any((direction and nb.behaviour.omega.velocity * direction < s.min_stated_speed)
+               or (head and nb.behaviour.omega.pitch * head < s.min_stated_pitch) for nb in raw)
+
+
+def test_hedged_or_absent_directions_change_nothing(prior):
+    from gaitpref.language.feedback import parse_feedback, stated_cues
+
+    assert stated_cues("a nervous dog unsure whether to come closer") == (0, 0)
+    assert stated_cues("a dog going forward, then backward") == (0, 0)  # both: neither holds
+    assert prior.neighbours("a sneaky dog") == prior.library.nearest("a sneaky dog", prior.embedder)
+    # feedback still reads the softer words
+    assert parse_feedback("come closer").direction == 1 and parse_feedback("back away").direction == -1

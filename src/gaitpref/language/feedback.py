@@ -35,13 +35,18 @@ _SLOWER = _rx(r"\b(?:slower|slow(?:ly)?(?: it)? down|too (?:fast|quick)|less (?:
 _FASTER = _rx(r"\b(?:faster|speed(?: it)? up|quicker|too slow\w*|more quickly|hurry|fast",
               r"more energ\w*|livelier|run(?:ning)?)\b")
 _STOP = _rx(r"\b(?:stop(?: moving)?|stand(?:ing)? still|don'?t move|stay(?: put)?|in place)\b")
-_BACKWARD = _rx(r"\b(?:backwards?|back up|back off|back away|reverse|retreat\w*|away)\b")
-_FORWARD = _rx(r"\b(?:forwards?|approach\w*|toward\w*|closer|ahead)\b")
+# A direction said outright; descriptions are read with these alone (stated_cues), feedback
+# also takes the softer "closer", "approach" ("unsure whether to come closer" states none).
+_STATED_BACKWARD = r"\b(?:backwards?|back(?:ing)? (?:up|off|away)|reverse|retreat\w*|away)\b"
+_STATED_FORWARD = r"\b(?:forwards?|toward\w*)\b"
+_BACKWARD = _rx(_STATED_BACKWARD)
+_FORWARD = _rx(_STATED_FORWARD, r"\b(?:approach\w*|closer|ahead)\b")
 _HEAD_UP = _rx(r"\b(?:head|nose|chin)s? (?:(?:held |more )?(?:up|higher|high))\b",
                r"\b(?:raise|lift)\w* (?:the |its |your )?(?:head|nose|chin)\b",
                r"\blook(?:ing)? up\b|\bmore proud\w*\b|\bprouder\b")
-_HEAD_DOWN = _rx(r"\b(?:head|nose|chin)s? (?:(?:held |more )?(?:down|lower|low))\b",
-                 r"\b(?:lower|drop|bow)\w* (?:the |its |your )?(?:head|nose|chin)\b",
+_HEAD_DOWN = _rx(r"\b(?:head|nose|chin)s? (?:(?:held |more |hanging |hung )?(?:down|lower|low))\b",
+                 r"\b(?:lower|drop|bow|hang)\w* (?:the |its |his |her |your )?(?:head|nose|chin)\b",
+                 r"\b(?:head|nose|chin)s? (?:hanging|hung|bowed)\b",
                  r"\blook(?:ing)? down\b|\bdroop\w*\b")
 _GAITS = (
     ("bound", _rx(r"\b(?:bound\w*|bounc\w*|hop\w*|leap\w*|jump\w*|gallop\w*|springy)\b")),
@@ -71,8 +76,24 @@ def parse_feedback(text: str) -> Change:
     gait = next((g for g, rx in _GAITS if rx.search(original)), None)
     speed = SPEED_STEP * scale * ((1 if faster else 0) - (1 if slower else 0))
     pitch = PITCH_STEP * scale * ((1 if up else 0) - (1 if down else 0))
-    direction = -1 if back and not fwd else (1 if fwd and not back else 0)
-    return Change(speed=speed, direction=direction, stop=stop and not faster, pitch=pitch, gait=gait)
+    return Change(speed=speed, direction=_sign(fwd, back), stop=stop and not faster, pitch=pitch,
+                  gait=gait)
+
+
+def _sign(plus: bool, minus: bool) -> int:
+    """+1 or -1 for one of two opposite words, 0 for neither or both."""
+    return int(plus) - int(minus)
+
+
+_STATED_FORWARD_RX = _rx(_STATED_FORWARD)
+
+
+def stated_cues(text: str) -> tuple[int, int]:
+    """(direction, head) that a description says outright: +1 forward / head up, -1 backward /
+    head down, 0 unsaid (or both said). The offline prior keeps its candidates to them."""
+    text = " " + " ".join(text.lower().split()) + " "
+    return (_sign(bool(_STATED_FORWARD_RX.search(text)), bool(_BACKWARD.search(text))),
+            _sign(bool(_HEAD_UP.search(text)), bool(_HEAD_DOWN.search(text))))
 
 
 def apply_change(current: Omega, change: Change) -> Omega:

@@ -6,18 +6,25 @@ gait (similarity-weighted); every other gait with at least `min_gait_vote` of th
 "gait probe": the best guess's own speed and pitch in that gait, so that the ranking of the
 best guess against it answers the gait question directly, and a confident wrong guess can be
 overturned. The other candidates are similarity-weighted draws from the neighbourhood,
-jittered around their entries."""
+jittered around their entries.
+
+A description that says its direction ("forward", "backing away", "towards") or its head
+("head hanging low", "head held high") outright gets only candidates that keep to it: the
+neighbours' speeds and pitches are turned that way (mirrored, or moved off standing / level)
+before anything is drawn, and every candidate is held to it after its jitter. The embedding
+alone misses such words: "a nervous rescue dog creeping forward" is nearest to nervous
+entries that back away."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
 
 from gaitpref.language.base import (Candidate, ProposeMixin, Proposal, check_description,
                                     check_feedback, check_n, text_seed)
-from gaitpref.language.feedback import apply_change, parse_feedback
+from gaitpref.language.feedback import apply_change, parse_feedback, stated_cues
 from gaitpref.language.library import Library, Neighbour, load_library
 from gaitpref.language.summaries import P_RANGE, V_RANGE, rank_by_target
 from gaitpref.task.omega import GAITS, Omega, one_hot
@@ -49,10 +56,35 @@ class PriorSettings:
     # probes": the best guess's gait on an ellipse of one neighbourhood sd around it
     spread_share: float = 0.0
     decimals: int = 3
+    # a stated direction or head means at least this much of it (moving: views.STANDING is 0.05)
+    min_stated_speed: float = 0.08  # m/s
+    min_stated_pitch: float = 0.08  # rad, about 5 degrees
 
     def __post_init__(self) -> None:
         if self.gait_cover not in ("plausible", "all", "last"):
             raise ValueError(f"gait_cover must be plausible, all or last, got {self.gait_cover!r}")
+
+
+@dataclass(frozen=True)
+class Cues:
+    """What a description says outright (feedback.stated_cues); the candidates keep to it."""
+    direction: int = 0  # +1 forward, -1 backward, 0 unsaid
+    head: int = 0  # +1 up, -1 down, 0 unsaid
+
+    def apply(self, v: float, p: float, settings: PriorSettings) -> tuple[float, float]:
+        if self.direction and v * self.direction < settings.min_stated_speed:
+            v = self.direction * max(abs(v), settings.min_stated_speed)
+        if self.head and p * self.head < settings.min_stated_pitch:
+            p = self.head * max(abs(p), settings.min_stated_pitch)
+        return v, p
+
+    def words(self) -> str:
+        said = [{1: "forward", -1: "backward"}.get(self.direction, ""),
+                {1: "head up", -1: "head down"}.get(self.head, "")]
+        return ", ".join(w for w in said if w)
+
+
+NO_CUES = Cues()
 
 
 def _softmax(sims: np.ndarray, temperature: float) -> np.ndarray:
@@ -81,10 +113,29 @@ class OfflinePrior(ProposeMixin):
 
     # neighbours -------------------------------------------------------------------------------
     def neighbours(self, description: str, k: int | None = None) -> list[Neighbour]:
-        return self.library.nearest(check_description(description), self.embedder, k)
+        """The nearest entries, turned to the direction and head the description states."""
+        description = check_description(description)
+        near = self.library.nearest(description, self.embedder, k)
+        cues = self.cues(description)
+        return near if cues == NO_CUES else [self._obeying(nb, cues) for nb in near]
 
-    def _round(self, v: float, p: float, gait: str) -> Omega:
+    @staticmethod
+    def cues(description: str) -> Cues:
+        return Cues(*stated_cues(description))
+
+    def _obeying(self, nb: Neighbour, cues: Cues) -> Neighbour:
+        o = nb.behaviour.omega
+        v, p = cues.apply(o.velocity, o.pitch, self.settings)
+        if (v, p) == (o.velocity, o.pitch):
+            return nb
+        turned = replace(nb.behaviour, omega=Omega.make(v, p, o.gait),
+                         rationale=f"{nb.behaviour.rationale}; turned {cues.words()}, as the "
+                                   "description says")
+        return Neighbour(turned, nb.similarity, nb.index)
+
+    def _round(self, v: float, p: float, gait: str, cues: Cues = NO_CUES) -> Omega:
         d = self.settings.decimals
+        v, p = cues.apply(float(v), float(p), self.settings)
         return Omega.clipped([round(float(v), d), round(float(p), d), *one_hot(gait)])
 
     def gait_votes(self, near: Sequence[Neighbour]) -> dict[str, float]:
@@ -92,12 +143,12 @@ class OfflinePrior(ProposeMixin):
         w = _softmax(np.array([nb.similarity for nb in near]), self.settings.temperature * 1.6)
         return {g: float(sum(wi for wi, nb in zip(w, near) if nb.behaviour.gait == g)) for g in GAITS}
 
-    def _weighted(self, near: Sequence[Neighbour]) -> tuple[Omega, np.ndarray]:
+    def _weighted(self, near: Sequence[Neighbour], cues: Cues = NO_CUES) -> tuple[Omega, np.ndarray]:
         w = _softmax(np.array([n.similarity for n in near]), self.settings.temperature)
         v = sum(wi * n.behaviour.omega.velocity for wi, n in zip(w, near))
         p = sum(wi * n.behaviour.omega.pitch for wi, n in zip(w, near))
         votes = {g: sum(wi for wi, n in zip(w, near) if n.behaviour.gait == g) for g in GAITS}
-        return self._round(v, p, max(GAITS, key=lambda g: votes[g])), w
+        return self._round(v, p, max(GAITS, key=lambda g: votes[g]), cues), w
 
     # the interface ----------------------------------------------------------------------------
     def best_guess(self, description: str) -> Omega:
@@ -110,8 +161,9 @@ class OfflinePrior(ProposeMixin):
         s = self.settings
         k = min(len(self.library), max(s.min_neighbourhood, 2 * n))
         near = self.neighbours(description, k)
+        cues = self.cues(description)
         rng = np.random.default_rng([seed & 0xFFFFFFFF, text_seed(description) & 0xFFFFFFFF])
-        best, _ = self._weighted(near[: s.best_k])
+        best, _ = self._weighted(near[: s.best_k], cues)
         probs = _softmax(np.array([nb.similarity for nb in near]), s.temperature * 1.6)
         gaits_near = {nb.behaviour.gait for nb in near}
 
@@ -119,8 +171,8 @@ class OfflinePrior(ProposeMixin):
         chosen: list[Candidate] = [Candidate(
             best, f"best guess: weighted blend of the {s.best_k} nearest entries, "
             f"led by \"{near[0].behaviour.description}\"", "best-guess")]
-        chosen += self._gait_probes(best, near, n, rng)
-        chosen += self._spread_probes(best, near, n - len(chosen), rng)
+        chosen += self._gait_probes(best, near, n, rng, cues)
+        chosen += self._spread_probes(best, near, n - len(chosen), rng, cues)
         available = np.ones(len(near), dtype=bool)
         while len(chosen) < n:
             last_slot = len(chosen) == n - 1
@@ -135,12 +187,13 @@ class OfflinePrior(ProposeMixin):
             p = np.where(mask, probs, 0.0)
             i = int(rng.choice(len(near), p=p / p.sum()))
             available[i] = False
-            chosen.append(self._jittered(near[i], chosen, rng))
+            chosen.append(self._jittered(near[i], chosen, rng, cues))
         return Proposal(description, self.name, tuple(chosen),
                         extra={"neighbours": [(nb.behaviour.description, round(nb.similarity, 3))
                                               for nb in near[:5]]})
 
-    def _gait_probes(self, best: Omega, near: Sequence[Neighbour], n: int, rng) -> list[Candidate]:
+    def _gait_probes(self, best: Omega, near: Sequence[Neighbour], n: int, rng,
+                     cues: Cues = NO_CUES) -> list[Candidate]:
         """The best guess's speed and pitch in each other gait the neighbours leave possible,
         most voted first; with three or more slots one is kept for a draw."""
         s = self.settings
@@ -161,7 +214,7 @@ class OfflinePrior(ProposeMixin):
             angle = start + 2 * np.pi * i / max(len(others), 2)
             v = float(np.clip(best.velocity + steps[0] * np.cos(angle), -0.5, 0.5))
             p = float(np.clip(best.pitch + steps[1] * np.sin(angle), -0.3, 0.3))
-            out.append(Candidate(self._round(v, p, g),
+            out.append(Candidate(self._round(v, p, g, cues),
                                  f"the best guess as a {g} ({100 * votes[g]:.0f} % of the nearby "
                                  "entries' vote): tells the gaits apart", "gait-probe"))
         return out
@@ -174,7 +227,8 @@ class OfflinePrior(ProposeMixin):
         sd = np.sqrt(w @ (vp - w @ vp) ** 2)
         return np.clip(scale * sd, s.min_probe_step, s.max_probe_step)
 
-    def _spread_probes(self, best: Omega, near: Sequence[Neighbour], free: int, rng) -> list[Candidate]:
+    def _spread_probes(self, best: Omega, near: Sequence[Neighbour], free: int, rng,
+                       cues: Cues = NO_CUES) -> list[Candidate]:
         """Where the prior is unsure of speed and pitch, candidates around the best guess on an
         ellipse of one neighbourhood sd, evenly spaced in angle from a seeded start."""
         count = int(np.ceil(self.settings.spread_share * free)) if free > 0 else 0
@@ -187,25 +241,25 @@ class OfflinePrior(ProposeMixin):
             angle = start + 2 * np.pi * i / count
             v = float(np.clip(best.velocity + steps[0] * np.cos(angle), -0.5, 0.5))
             p = float(np.clip(best.pitch + steps[1] * np.sin(angle), -0.3, 0.3))
-            out.append(Candidate(self._round(v, p, best.gait),
+            out.append(Candidate(self._round(v, p, best.gait, cues),
                                  f"the best guess moved {v - best.velocity:+.2f} m/s, "
                                  f"{np.degrees(p - best.pitch):+.0f} degrees: the prior is unsure "
                                  "there", "spread-probe"))
         return out
 
-    def _jittered(self, nb: Neighbour, chosen: list[Candidate], rng) -> Candidate:
+    def _jittered(self, nb: Neighbour, chosen: list[Candidate], rng, cues: Cues = NO_CUES) -> Candidate:
         s = self.settings
         base = nb.behaviour.omega
         omega = base
         for attempt in range(40):
             grow = 1.0 + attempt / 8  # widen the jitter when the neighbourhood is crowded
             omega = self._round(base.velocity + rng.normal(0, s.jitter_v * grow),
-                                base.pitch + rng.normal(0, s.jitter_p * grow), base.gait)
+                                base.pitch + rng.normal(0, s.jitter_p * grow), base.gait, cues)
             if all(_distance(omega, c.omega) >= s.min_separation for c in chosen):
                 break
         else:  # crowded: settle for merely distinct
             while any(omega == c.omega for c in chosen):
-                omega = self._round(rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3), base.gait)
+                omega = self._round(rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3), base.gait, cues)
         why = f"{nb.behaviour.rationale} (like \"{nb.behaviour.description}\", " \
               f"similarity {nb.similarity:.2f})"
         return Candidate(omega, why, nb.behaviour.description)
