@@ -42,8 +42,10 @@ def assert_prefix(preview, full):
 def test_streamed_round_learn_and_refine(client):
     events = streamed(client, "/api/sessions", {"description": "a proud and bouncy dog", "n": 3},
                       status=201)
-    assert kinds(events) == ["progress:simulating", "preview", "progress:finishing", "done"]
-    preview, first = events[1], events[-1]["body"]
+    assert kinds(events) == ["session", "progress:simulating", "preview", "progress:finishing",
+                             "done"]
+    preview, first = events[2], events[-1]["body"]
+    assert events[0]["session_id"] == first["session_id"] and events[0]["round"] == 1
     assert preview["kind"] == "round" and preview["session_id"] == first["session_id"]
     assert [c["id"] for c in preview["candidates"]] == [c["id"] for c in first["candidates"]]
     assert [c["label"] for c in preview["candidates"]] == ["A", "B", "C"]
@@ -185,3 +187,46 @@ def test_an_older_database_gains_the_new_column(tmp_path):
     finally:
         conn.close()
     assert "gait_probabilities" in cols
+
+
+def test_a_session_is_there_and_says_what_it_does_from_its_first_line(server, client):
+    """The session's row is stored before anything is simulated, and its history says what
+    its request is doing ("working", with the preview so far), so a page reloaded at any point
+    of the wait finds both; the understanding of the description is kept with it."""
+    import threading
+
+    busy = threading.Thread(target=lambda: server.client().post(
+        "/api/sessions", json={"description": "someone else's nine dogs", "n": 9}))
+    busy.start()  # the simulator is taken: ours waits, long enough to look at
+    try:
+        seen = {}
+        with client.stream("POST", "/api/sessions", json={"description": "一只紧张的狗", "n": 2},
+                           headers=NDJSON) as r:
+            for line in r.iter_lines():
+                event = json.loads(line)
+                if event["event"] == "session":
+                    with server.client() as other:  # another tab: a reload
+                        seen["session"] = other.get(f"/api/sessions/{event['session_id']}").json()
+                        seen["rank"] = other.post(f"/api/sessions/{event['session_id']}/ranking",
+                                                  json={"order": [["a"], ["b"]]})
+                elif event["event"] == "preview" and "preview" not in seen:
+                    with server.client() as other:
+                        seen["preview"] = other.get(f"/api/sessions/{event['session_id']}").json()
+                elif event["event"] == "done":
+                    body = event["body"]
+    finally:
+        busy.join()
+    first = seen["session"]
+    assert first["session_id"] == body["session_id"] and first["rounds"] == [] and first["round"] == 0
+    assert first["working"]["kind"] == "round" and first["working"]["round"] == 1
+    assert first["working"]["text"]  # words for the wait
+    assert first["understanding"]["understood"] is False  # Chinese: far from every entry
+    during = seen["preview"]["working"]["preview"]
+    assert [c["id"] for c in during["candidates"]] == [c["id"] for c in body["candidates"]]
+    after = client.get(f"/api/sessions/{body['session_id']}").json()
+    assert after["working"] is None and len(after["rounds"]) == 1 and after["saved"] == []
+    # ranking before the candidates exist is a clear conflict, not a confusing 400
+    assert seen["rank"].status_code == 409 and "still being made" in seen["rank"].json()["error"]
+    r = client.post("/api/sessions", json={"description": "a calm dog walking", "n": 2})
+    assert r.status_code == 201
+    assert client.get(f"/api/sessions/{r.json()['session_id']}").json()["understanding"]["understood"] is True

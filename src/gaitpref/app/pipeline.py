@@ -215,12 +215,21 @@ class Pipeline:
 
     # candidates ----------------------------------------------------------------------------
     def propose(self, description: str, n: int, seed: int, backend: str | None = None
-                ) -> list[tuple[Omega, str]]:
+                ) -> tuple[list[tuple[Omega, str]], dict | None]:
+        """(omega, rationale) per candidate, and how well the generator understood the
+        description: {"understood": bool, "match": similarity, "nearest": entry} where it
+        says (the offline prior), else None."""
         gen = self.generator(backend)
         if hasattr(gen, "propose_detailed"):
             proposal = gen.propose_detailed(description, n, seed)
-            return [(c.omega, c.rationale) for c in proposal.candidates]
-        return [(o, "") for o in gen.propose(description, n, seed)]
+            extra = proposal.extra or {}
+            understanding = None
+            if "understood" in extra and extra.get("neighbours"):
+                nearest, match = extra["neighbours"][0]
+                understanding = {"understood": bool(extra["understood"]), "match": float(match),
+                                 "nearest": nearest}
+            return [(c.omega, c.rationale) for c in proposal.candidates], understanding
+        return [(o, "") for o in gen.propose(description, n, seed)], None
 
     def refine(self, learned: Learned, n: int, seed: int) -> list[tuple[Omega, str]]:
         """The next round's candidates, chosen from what was learned by the same rule as the

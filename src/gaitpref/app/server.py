@@ -11,7 +11,10 @@ stream of JSON lines as the work goes: {"event": "progress", "stage", "text"}, "
 (the fitted result before its rollout), "preview" (the poses of the first PREVIEW_SECONDS,
 so the page plays them at once), then "done" ({"status", "body"}: the usual answer) or
 "error" ({"status", "error"}). Whatever fails before the first line (validation, a busy
-queue, the language model) is an ordinary error response."""
+queue, the language model) is an ordinary error response. A new session's first line is
+{"event": "session", "session_id", ...}: its row is stored before anything is simulated, and
+GET /api/sessions/{id} says what a session's running request is doing ("working"), so a page
+reloaded at any point of a wait finds the session and the wait again."""
 
 from __future__ import annotations
 
@@ -61,6 +64,51 @@ Emit = Callable[[dict], None]
 
 def _quiet(event: dict) -> None:
     """emit for a caller that wants no stream (JSON answers, the study)."""
+
+
+def _streamed(emit: Emit) -> bool:
+    """Whether anyone plays a preview: a streaming client (the page), not a JSON answer."""
+    return emit is not _quiet and getattr(emit, "streamed", True)
+
+
+class Work:
+    """What each session's running request is doing, for a page that reloads mid-wait: its
+    kind ("round": candidates being made, "result": a ranking being learned), the round, the
+    latest progress words and the preview sent so far. In memory: a stop ends the work, and
+    recover() finishes what it had stored at the next start."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._by_session: dict[str, dict] = {}
+
+    @contextmanager
+    def track(self, session_id: str, kind: str, round_: int, emit: Emit) -> Iterator[Emit]:
+        entry = {"kind": kind, "round": round_, "stage": "queued", "text": "waiting to start",
+                 "since": time.time(), "preview": None, "learned": None}
+        with self._lock:
+            self._by_session[session_id] = entry
+
+        def tracked(event: dict) -> None:
+            name = event.get("event")
+            with self._lock:
+                if name == "progress":
+                    entry.update(stage=event["stage"], text=event["text"])
+                elif name in ("preview", "learned"):
+                    entry[name] = event
+            emit(event)
+
+        tracked.streamed = emit is not _quiet  # type: ignore[attr-defined]
+        try:
+            yield tracked
+        finally:
+            with self._lock:
+                if self._by_session.get(session_id) is entry:
+                    del self._by_session[session_id]
+
+    def of(self, session_id: str) -> dict | None:
+        with self._lock:
+            entry = self._by_session.get(session_id)
+            return None if entry is None else dict(entry)
 
 
 class ApiError(Exception):
@@ -228,6 +276,7 @@ class App:
         self.settings = settings
         self.store = Store(settings.db)
         self.queue = ComputeQueue(settings.max_queue)
+        self.work = Work()
         self.pipeline = Pipeline(settings.data_dir, settings.backend, settings.policy,
                                  settings.seconds, self.store if settings.videos else None)
         self._model_json: bytes | None = None
@@ -257,15 +306,23 @@ class App:
         """checked: the caller made room already (a study trial starts two sessions)."""
         if not checked:
             self.check_room(new_sessions=1)
-        proposals = self.pipeline.propose(description, n, seed=0, backend=backend)
+        proposals, understanding = self.pipeline.propose(description, n, seed=0, backend=backend)
         # The id is the session's only key (whoever has it may rank, refine and save): 128
         # random bits, and never listed anywhere public.
         session_id = secrets.token_hex(16)
+        self.store.create_session(session_id, description, n, backend, self.settings.policy, kind,
+                                  understanding=understanding)
+        emit({"event": "session", "session_id": session_id, "round": 1,
+              "description": description, "n": n, "understanding": understanding})
+        return self._first_round(session_id, description, n, proposals, emit)
+
+    def _first_round(self, session_id: str, description: str, n: int,
+                     proposals: list[tuple[Omega, str]], emit: Emit = _quiet) -> dict:
         head = {"session_id": session_id, "round": 1, "description": description, "n": n,
                 "source": "language", "relative_to": None}
-        candidates = self._simulate_candidates(proposals, emit, head)
-        self.store.create_session(session_id, description, n, backend, self.settings.policy, kind,
-                                  candidates)
+        with self.work.track(session_id, "round", 1, emit) as emit:
+            candidates = self._simulate_candidates(proposals, emit, head)
+            self.store.add_round(session_id, 1, "language", candidates)
         return self.round_json(session_id, 1)
 
     def _simulate_candidates(self, proposals: list[tuple[Omega, str]], emit: Emit, head: dict,
@@ -286,7 +343,7 @@ class App:
 
         self._wait_note(emit)
         emit(_progress("simulating", f"simulating {len(omegas)} candidates"))
-        stored = self.pipeline.simulate(omegas, on_preview=None if emit is _quiet else preview)
+        stored = self.pipeline.simulate(omegas, on_preview=preview if _streamed(emit) else None)
         return [NewCandidate(cid, omega.to_list(), why, s.hash, s.summary)
                 for cid, (omega, why), s in zip(ids, proposals, stored)]
 
@@ -349,8 +406,14 @@ class App:
                 "result": result_json(result) if result else None,
             })
         latest_result = self.store.latest_result(session_id)
+        understanding = session["understanding"] if "understanding" in session.keys() else None
         return {"session_id": session_id, "description": session["description"],
                 "n": session["n"], "policy": session["policy"], "created": session["created"],
+                "understanding": None if understanding is None else json.loads(understanding),
+                # what a request of this session is doing now (a reloaded page waits for it)
+                "working": self.work.of(session_id),
+                # the library entries this session's id may rename or delete
+                "saved": [] if blind else self.store.behaviour_ids_of(session_id),
                 # a study set's method stays hidden from its participant
                 "backend": None if blind else session["backend"],
                 "kind": "study" if blind else session["kind"], "rounds": rounds,
@@ -362,6 +425,9 @@ class App:
                        emit: Emit = _quiet) -> dict:
         self.require_session(session_id, study)
         round_ = self.store.latest_round(session_id)
+        if round_ == 0:
+            raise ApiError(409, "this session's candidates are still being made; rank them once "
+                                "they are shown")
         cands = self.store.candidates(session_id, round_)
         groups = check_order(order, [c["id"] for c in cands])
         self.check_room()
@@ -370,7 +436,8 @@ class App:
         # it and fits it on its next start (recover).
         ranking_id = self.store.add_ranking(session_id, round_, ranking)
         try:
-            row = self._fit(session_id, round_, ranking_id, cands, groups, emit)
+            with self.work.track(session_id, "result", round_, emit) as emit:
+                row = self._fit(session_id, round_, ranking_id, cands, groups, emit)
         except GaitprefError:  # the ranking itself cannot be learned from: take it back
             self.store.drop_ranking(ranking_id)
             raise
@@ -396,7 +463,7 @@ class App:
                 emit(_progress("finishing", f"simulating the rest of the {self.settings.seconds:g} s"))
 
         stored = self.pipeline.simulate([learned.deployed],
-                                        on_preview=None if emit is _quiet else preview)[0]
+                                        on_preview=preview if _streamed(emit) else None)[0]
         self.store.add_result(ranking_id, session_id, round_, NewResult(
             learned.omega.to_list(), learned.deployed.to_list(), learned.uncertainty,
             _finite(learned.loss), learned.accuracy, stored.hash, stored.summary,
@@ -410,8 +477,19 @@ class App:
         return self._fit(ranking["session_id"], ranking["round"], ranking["id"], cands, groups)
 
     def recover(self) -> int:
-        """Fit every ranking whose fit a stop cut off; the number fitted."""
+        """Make the first round of every session a stop cut off before it had one, and fit
+        every ranking whose fit a stop cut off; the number recovered."""
         done = 0
+        for session in self.store.sessions_without_rounds():
+            if is_study(session):  # its trial was never stored: nobody can reach it
+                continue
+            try:
+                proposals, _ = self.pipeline.propose(session["description"], session["n"], seed=0,
+                                                     backend=session["backend"])
+                self._first_round(session["id"], session["description"], session["n"], proposals)
+                done += 1
+            except (GaitprefError, StoreConflict) as exc:  # e.g. the LLM is unreachable now
+                log.warning("session %s: its first round not recovered: %s", session["id"], exc)
         for ranking in self.store.pending_rankings():
             try:
                 self._fit_stored(ranking)
@@ -444,12 +522,13 @@ class App:
         head = {"session_id": session_id, "round": round_ + 1, "description": session["description"],
                 "n": session["n"], "source": "refine",
                 "relative_to": relative_json(round_, learned.deployed)}
-        candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed),
-                                               emit, head, last=learned.deployed)
-        try:
-            self.store.add_round(session_id, round_ + 1, "refine", candidates)
-        except StoreConflict:
-            raise ApiError(409, "another refine of this session finished first; reload it") from None
+        with self.work.track(session_id, "round", round_ + 1, emit) as emit:
+            candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed),
+                                                   emit, head, last=learned.deployed)
+            try:
+                self.store.add_round(session_id, round_ + 1, "refine", candidates)
+            except StoreConflict:
+                raise ApiError(409, "another refine of this session finished first; reload it") from None
         return self.round_json(session_id, round_ + 1)
 
     # behaviours -------------------------------------------------------------------------------

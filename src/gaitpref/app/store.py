@@ -28,7 +28,8 @@ CREATE TABLE IF NOT EXISTS sessions (
     backend TEXT NOT NULL,
     policy TEXT NOT NULL,
     kind TEXT NOT NULL DEFAULT 'interactive',  -- or 'study-lgpl' / 'study-pl'
-    created REAL NOT NULL
+    created REAL NOT NULL,
+    understanding TEXT                 -- JSON: how well the generator understood it, or NULL
 );
 CREATE TABLE IF NOT EXISTS rounds (
     session_id TEXT NOT NULL REFERENCES sessions(id),
@@ -106,7 +107,7 @@ CREATE INDEX IF NOT EXISTS rankings_round ON rankings(session_id, round);
 MAX_NAME = 100  # characters in a behaviour's name (the API checks it; suggestions keep to it)
 
 # Columns added after a database's tables may have been made: (table, column, declaration).
-MIGRATIONS = (("results", "gait_probabilities", "TEXT"),)
+MIGRATIONS = (("results", "gait_probabilities", "TEXT"), ("sessions", "understanding", "TEXT"))
 
 _BEHAVIOUR = ("SELECT b.id, b.name, b.session_id, b.created, r.round, r.omega, r.omega_deployed, "
               "r.uncertainty, r.gait_probabilities, r.rollout, r.summary, s.description "
@@ -224,13 +225,18 @@ class Store:
 
     # sessions and rounds --------------------------------------------------------------------
     def create_session(self, session_id: str, description: str, n: int, backend: str,
-                       policy: str, kind: str, candidates: Sequence[NewCandidate]) -> None:
-        """The session and its first round, in one transaction."""
+                       policy: str, kind: str, candidates: Sequence[NewCandidate] | None = None,
+                       understanding: dict | None = None) -> None:
+        """The session, with its first round in the same transaction if `candidates` is given
+        (else add_round adds it once simulated: the session exists, and can be reloaded,
+        from the moment it is created)."""
         with self._tx() as db:
-            db.execute("INSERT INTO sessions (id, description, n, backend, policy, kind, created) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?)",
-                       (session_id, description, n, backend, policy, kind, now()))
-            _insert_round(db, session_id, 1, "language", candidates)
+            db.execute("INSERT INTO sessions (id, description, n, backend, policy, kind, created, "
+                       "understanding) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                       (session_id, description, n, backend, policy, kind, now(),
+                        None if understanding is None else dumps(understanding)))
+            if candidates is not None:
+                _insert_round(db, session_id, 1, "language", candidates)
 
     def add_round(self, session_id: str, round_: int, source: str,
                   candidates: Sequence[NewCandidate]) -> None:
@@ -242,6 +248,11 @@ class Store:
             if latest != round_ - 1:
                 raise StoreConflict(f"round {round_} of session {session_id} exists already")
             _insert_round(db, session_id, round_, source, candidates)
+
+    def sessions_without_rounds(self) -> list[sqlite3.Row]:
+        """Sessions whose first round a stop cut off (created, never simulated)."""
+        return self._all("SELECT s.* FROM sessions s WHERE NOT EXISTS "
+                         "(SELECT 1 FROM rounds r WHERE r.session_id = s.id) ORDER BY s.created")
 
     def count_sessions(self) -> int:
         return int(self._one("SELECT COUNT(*) FROM sessions")[0])
@@ -326,6 +337,11 @@ class Store:
 
     def behaviours(self) -> list[sqlite3.Row]:
         return self._all(_BEHAVIOUR + "ORDER BY b.created DESC, b.rowid DESC")
+
+    def behaviour_ids_of(self, session_id: str) -> list[str]:
+        """The library entries saved from a session (whoever holds its id may change them)."""
+        return [r[0] for r in self._all("SELECT id FROM behaviours WHERE session_id = ?",
+                                        (session_id,))]
 
     def behaviour(self, behaviour_id: str) -> sqlite3.Row | None:
         return self._one(_BEHAVIOUR + "WHERE b.id = ?", (behaviour_id,))

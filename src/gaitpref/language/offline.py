@@ -59,6 +59,10 @@ class PriorSettings:
     # a stated direction or head means at least this much of it (moving: views.STANDING is 0.05)
     min_stated_speed: float = 0.08  # m/s
     min_stated_pitch: float = 0.08  # rad, about 5 degrees
+    # below this cosine similarity to every entry the description was not understood: MiniLM
+    # gives 0.13-0.21 for Chinese, emoji, French or German and gibberish, 0.42 for "walk",
+    # 0.5-0.87 for English descriptions of a dog
+    min_understood: float = 0.3
 
     def __post_init__(self) -> None:
         if self.gait_cover not in ("plausible", "all", "last"):
@@ -190,7 +194,8 @@ class OfflinePrior(ProposeMixin):
             chosen.append(self._jittered(near[i], chosen, rng, cues))
         return Proposal(description, self.name, tuple(chosen),
                         extra={"neighbours": [(nb.behaviour.description, round(nb.similarity, 3))
-                                              for nb in near[:5]]})
+                                              for nb in near[:5]],
+                               "understood": near[0].similarity >= s.min_understood})
 
     def _gait_probes(self, best: Omega, near: Sequence[Neighbour], n: int, rng,
                      cues: Cues = NO_CUES) -> list[Candidate]:
