@@ -40,7 +40,29 @@ def test_relation_is_of_the_deployed_gait():
     raw_last = Omega(0.2, 0.1, 0.6, 0.4, 0.0)
     assert relation_words(Omega.make(0.2, 0.1, "trot"), raw_last) == "your last result"
     back = Omega.make(-0.2, 0.0, "trot")
-    assert relation_words(Omega.make(-0.35, 0.0, "trot"), back) == "faster"
+    assert relation_words(Omega.make(-0.35, 0.0, "trot"), back) == "faster backward"
+    assert relation_words(Omega.make(-0.23, 0.0, "trot"), back) == "a bit faster backward"
+    assert relation_words(Omega.make(-0.1, 0.0, "trot"), back) == "slower backward"
+
+
+@pytest.mark.parametrize("omega,words", [
+    # from standing, faster alone would say nothing of the way: the issue's two cards
+    (Omega.make(-0.24, 0.1, "trot"), "backward instead of standing, head a bit higher"),
+    (Omega.make(0.19, 0.1, "trot"), "forward instead of standing, head a bit higher"),
+    (Omega.make(0.07, 0.05, "trot"), "slowly forward instead of standing"),
+])
+def test_relation_to_a_standing_result_names_the_way(omega, words):
+    assert relation_words(omega, Omega.make(0.03, 0.05, "trot")) == words
+
+
+def test_a_speed_spread_across_zero_is_never_sure():
+    """0.05 +- 0.27 m/s includes going backward: the words say so, whatever the width."""
+    out = confidence(Omega.make(0.05, 0.0, "trot"), {"velocity": 0.27, "pitch": 0.03}, None)
+    speed = out["items"][0]
+    assert speed["level"] == "unsure" and speed["certainty"] <= 0.3
+    assert "backward" in speed["spread"] and "unsure about the speed" in out["summary"]
+    clear = confidence(Omega.make(0.30, 0.0, "trot"), {"velocity": 0.1, "pitch": 0.03}, None)
+    assert clear["items"][0]["level"] != "unsure" and "may" not in clear["items"][0]["spread"]
 
 
 def test_confidence_grows_with_certainty_and_reads_right():
@@ -67,8 +89,12 @@ def test_confidence_with_gait_probabilities():
     out = confidence(omega, {"velocity": 0.05, "pitch": 0.03}, {"trot": 0.8, "pace": 0.15, "bound": 0.05})
     gait = out["items"][2]
     assert gait["probability"] == 0.8 and gait["certainty"] == pytest.approx(0.7) and gait["level"] == "sure"
-    assert gait["spread"] == "most likely a trot, 80 % (else a pace, 15 %)"  # the learner's words
-    assert out["summary"].endswith("Most likely a trot, 80 % (else a pace, 15 %).")
+    assert gait["spread"] == "80 % likely, else pacing at 15 %"
+    # one sentence, no brackets inside brackets (the page puts the spread in brackets)
+    assert out["summary"].endswith(" Most likely trotting (80 %), else pacing (15 %).")
+    assert "(" not in gait["spread"]
+    lone = confidence(omega, {"velocity": 0.05, "pitch": 0.03}, {"trot": 0.95, "pace": 0.03, "bound": 0.02})
+    assert lone["items"][2]["spread"] == "95 % likely" and lone["summary"].endswith("trotting (95 %).")
 
 
 @pytest.mark.parametrize("raw,expected", [

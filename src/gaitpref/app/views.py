@@ -9,11 +9,13 @@ Two pieces of wording live here, so the page only lays them out:
 - how sure the learned result is, per quantity: certainty = 1 - 2u/span, clipped to [0, 1],
   where u is the Laplace standard deviation of that component and span its range (u of half
   the range says nothing: 0; u = 0: 1); >= 0.7 "sure", >= 0.4 "fairly sure", else "unsure".
+  A speed whose spread reaches past zero (|v| <= u) is "unsure" whatever its width: the
+  direction itself is in doubt, and the words say so.
   The gait's certainty is its probability above chance where the learner gives one
   (`gait_probabilities`): (p - 1/3) / (2/3), so a three-way guess at 49 % reads "unsure", 65 %
-  "fairly sure", 80 % "sure" (the probability itself is said in the learner's own words,
-  `describe_gait_belief`: "most likely a trot, 80 % (else a pace, 15 %)"); else the margin
-  between the two largest gait weights."""
+  "fairly sure", 80 % "sure" (the probabilities are said once, in one sentence without nested
+  brackets: "Most likely trotting (80 %), else pacing (15 %)."); else the margin between the
+  two largest gait weights."""
 
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ SAME_PITCH, BIG_PITCH = math.radians(2), math.radians(6)
 STANDING = 0.05  # m/s: describe() calls slower than this standing in place
 
 SURE, FAIRLY_SURE = 0.7, 0.4
+CROSSES_ZERO = 0.3  # the most certainty a speed whose spread includes the other direction gets
 
 
 def rollout_urls(digest: str) -> dict:
@@ -52,14 +55,18 @@ def relation_words(omega: Omega, last: Omega) -> str:
     parts = []
     v, v0 = omega.velocity, last.velocity
     moving, was_moving = abs(v) >= STANDING, abs(v0) >= STANDING
+    way = "forward" if v > 0 else "backward"
     if moving and was_moving and (v > 0) != (v0 > 0):
-        parts.append("forward instead" if v > 0 else "backward instead")
+        parts.append(f"{way} instead")
     elif not moving and was_moving:
         parts.append("standing instead")
+    elif moving and not was_moving:  # from standing, "faster" would not say which way
+        parts.append(f"{'slowly ' if abs(v) < STANDING + BIG_SPEED else ''}{way} instead of standing")
     elif abs(abs(v) - abs(v0)) >= SAME_SPEED:
         faster = abs(v) > abs(v0)
         size = "a bit " if abs(abs(v) - abs(v0)) < BIG_SPEED else ""
-        parts.append(f"{size}{'faster' if faster else 'slower'}")
+        # backward, "faster" is a larger speed backward: said, so it is not read as forward
+        parts.append(f"{size}{'faster' if faster else 'slower'}{' backward' if v < 0 else ''}")
     dp = omega.pitch - last.pitch
     if abs(dp) >= SAME_PITCH:
         size = "a bit " if abs(dp) < BIG_PITCH else ""
@@ -95,9 +102,13 @@ def confidence(omega: Omega, uncertainty: dict, gait_probabilities: dict | None)
     u = uncertainty.get("velocity")
     c = _certainty(u, "velocity")
     direction = "forward" if v > 0 else "backward"
+    spread = "the ranking says little about it" if u is None else f"± {u:.2f} m/s"
+    if u is not None and abs(v) >= STANDING and u >= abs(v):
+        c = min(c, CROSSES_ZERO)
+        spread += f": it may as well stand or go {'backward' if v > 0 else 'forward'}"
     items.append({"name": "speed", "certainty": c, "level": _level(c),
                   "value": "standing still" if abs(v) < STANDING else f"{abs(v):.2f} m/s {direction}",
-                  "spread": "the ranking says little about it" if u is None else f"± {u:.2f} m/s"})
+                  "spread": spread})
     p = deployed.pitch
     u = uncertainty.get("pitch")
     c = _certainty(u, "pitch")
@@ -111,10 +122,7 @@ def confidence(omega: Omega, uncertainty: dict, gait_probabilities: dict | None)
         prob = float(gait_probabilities.get(gait, 0.0))
         chance = 1.0 / len(GAITS)  # what knowing nothing gives the most probable gait at least
         c = max(0.0, min(1.0, (prob - chance) / (1.0 - chance)))
-        from gaitpref.preference.posterior import describe_gait_belief  # torch: only when needed
-
-        belief = describe_gait_belief([float(gait_probabilities.get(g, 0.0)) for g in GAITS])
-        spread = belief
+        spread, belief = _gait_belief_words(gait, gait_probabilities)
     else:
         weights = sorted(((float(w), g) for w, g in zip(omega.gait_weights, GAITS)), reverse=True)
         c = max(0.0, min(1.0, weights[0][0] - weights[1][0]))
@@ -132,8 +140,23 @@ def confidence(omega: Omega, uncertainty: dict, gait_probabilities: dict | None)
             if level in groups]
     summary = ", ".join(said) + "."
     if gait_probabilities:
-        summary += f" {belief[0].upper()}{belief[1:]}."
+        summary += f" {belief}"
     return {"items": items, "summary": summary[0].upper() + summary[1:]}
+
+
+def _gait_belief_words(gait: str, probabilities: dict) -> tuple[str, str]:
+    """(the gait item's spread, the summary's sentence): "80 % likely, else pacing at 15 %",
+    "Most likely trotting (80 %), else pacing (15 %)." The runner-up from 10 %."""
+    from gaitpref.preference.posterior import _percent  # torch: only when needed
+
+    others = sorted((float(probabilities.get(g, 0.0)), g) for g in GAITS if g != gait)
+    p_second, second = others[-1]
+    p = float(probabilities.get(gait, 0.0))
+    spread, sentence = f"{_percent(p)} likely", f"Most likely {GAIT_ING[gait]} ({_percent(p)})"
+    if p_second >= 0.1:
+        spread += f", else {GAIT_ING[second]} at {_percent(p_second)}"
+        sentence += f", else {GAIT_ING[second]} ({_percent(p_second)})"
+    return spread, sentence + "."
 
 
 def _and(words: Sequence[str]) -> str:
