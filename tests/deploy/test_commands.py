@@ -91,3 +91,54 @@ def test_deploy_cli_errors_are_one_line(argv, fragment):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_robot_steps_install_first_then_one_terminal_per_publisher():
+    """An owner's steps: the one-time install (export, copy, build, spawn) with commands;
+    then the switch before the publishers, each `pub -r` (runs until stopped) in a terminal of
+    its own, and the stop last."""
+    doc = robot_command(Omega.make(0.2, -0.1, "pace")).to_json()
+    titles = " / ".join(step["title"].lower() for step in doc["install"])
+    for word in ("export", "copy", "build", "spawn"):
+        assert word in titles
+    assert "gaitpref export learned --format pupper" in doc["install"][0]["commands"][0]
+    spawn = doc["install"][-1]["commands"][0]
+    assert all(f"neural_controller_{g}" in spawn for g in ("trot", "pace", "bound")) and "--inactive" in spawn
+    steps = doc["steps"]
+    assert steps[0]["commands"][0].startswith("ros2 control switch_controllers --activate neural_controller_pace")
+    runners = [s for s in steps if s["until_stopped"]]
+    assert [s["commands"][0].split()[5] for s in runners] == ["/cmd_pose", "/cmd_vel"]
+    assert len({s["terminal"] for s in runners}) == len(runners)  # never two in one terminal
+    assert 1 not in {s["terminal"] for s in steps}  # terminal 1 runs the launch (install)
+    assert all("-r 10" not in c for s in steps if not s["until_stopped"] for c in s["commands"])
+    assert steps[-1]["title"] == "Stop"
+
+
+def test_robot_script_runs_both_publishers_and_stops_them(tmp_path):
+    """The one-script form, against a stand-in `ros2` that records its calls and, for
+    `pub -r`, runs until killed: a TERM (or Ctrl-C) stops both publishers and stands still."""
+    import os
+    import signal
+    import time
+
+    log = tmp_path / "calls"
+    fake = tmp_path / "ros2"
+    fake.write_text(f'#!/usr/bin/env bash\necho "$*" >> {log}\n'
+                    'if [[ "$*" == *"-r 10"* ]]; then exec sleep 600; fi\n')
+    fake.chmod(0o755)
+    script = tmp_path / "run.sh"
+    script.write_text(robot_command(Omega.make(0.2, -0.1, "pace")).script())
+    proc = subprocess.Popen(["bash", str(script)], env={**os.environ, "PATH": f"{tmp_path}:{os.environ['PATH']}"},
+                            stdout=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and (not log.exists() or log.read_text().count("pub -r") < 2):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=20) == 0
+    calls = log.read_text().splitlines()
+    assert calls[0].startswith("control switch_controllers --activate neural_controller_pace")
+    assert sorted(c.split()[4] for c in calls[1:3]) == ["/cmd_pose", "/cmd_vel"]
+    assert calls[3].startswith("topic pub --once /cmd_vel")  # stood still after both stopped
+    left = subprocess.run(["pgrep", "-f", "sleep 600"], capture_output=True, text=True).stdout.split()
+    assert not [pid for pid in left if os.path.exists(f"/proc/{pid}") and
+                str(tmp_path) in open(f"/proc/{pid}/environ", "rb").read().decode(errors="ignore")]

@@ -19,6 +19,11 @@ The robot has no omega input; omega reaches it through its own channels (pupper-
 The controller zeroes its velocity command when it is activated and keeps the last message
 of each topic, so the commands are sent after the switch. `robot_command` is the one
 mapping; the CLI (`gaitpref deploy`) and the web app print it.
+
+The three gait controllers are not on a stock robot (its switch refuses them): `INSTALL` is
+the one-time export, copy, build and spawn. Each `ros2 topic pub -r` runs until stopped, so a
+behaviour's steps say which terminal runs what (`steps`), or one script runs both publishers
+and stops them on Ctrl-C (`script`).
 """
 
 from __future__ import annotations
@@ -42,6 +47,33 @@ SWITCH_TYPE = "controller_manager_msgs/srv/SwitchController"
 BEST_EFFORT = 1  # SwitchController.srv: BEST_EFFORT=1, STRICT=2
 PUBLISH_RATE_HZ = 10  # re-sent: the robot keeps the last message, a restarted mux may not
 INIT_PLUS_FADE_S = 2.0  # config.yaml's init_duration + fade_in_duration for the exported controllers
+ROBOT = "pi@pupper.local"  # the stock image's user and mDNS name; a placeholder for yours
+WORKSPACE = "~/pupperv3-monorepo/ros2_ws"
+EXPORT_DIR = "pupper_export"
+CONTROLLERS = tuple(CONTROLLER_PREFIX + g for g in GAITS)
+
+# Once per robot, before any behaviour: (title, where it runs, commands, note).
+INSTALL = (
+    ("Export the three gait policies", "on your computer",
+     [f"gaitpref export learned --format pupper --out {EXPORT_DIR}"],
+     "writes policy_trot.json, policy_pace.json, policy_bound.json, config.yaml and README.md"),
+    ("Copy them to the robot", "on your computer",
+     [f"scp {EXPORT_DIR}/policy_*.json {ROBOT}:{WORKSPACE}/src/neural_controller/launch/",
+      f"scp {EXPORT_DIR}/config.yaml {ROBOT}:gaitpref-config.yaml"],
+     f"{ROBOT} is the stock image's login; use your robot's. Then, on the robot, merge "
+     "gaitpref-config.yaml into src/neural_controller/launch/config.yaml: the three controller "
+     "types, their parameter blocks, and its joy_util_node block (it lists every controller)"),
+    ("Build", "on the robot",
+     [f"cd {WORKSPACE} && colcon build --packages-select neural_controller"], ""),
+    ("Relaunch the robot's controllers", "on the robot, terminal 1 (keeps running)",
+     [f"cd {WORKSPACE} && source install/setup.bash && ros2 launch neural_controller launch.py"], ""),
+    ("Spawn the three gait controllers, inactive", "on the robot, terminal 2",
+     [f"ros2 run controller_manager spawner {' '.join(CONTROLLERS)} "
+      "--controller-manager /controller_manager --inactive",
+      "ros2 control list_controllers"],
+     "the list then shows the three as inactive; after a reboot, relaunch and spawn again (or add "
+     "them to launch.py as its README says)"),
+)
 
 
 def controller_name(gait: str) -> str:
@@ -94,6 +126,41 @@ class RobotCommand:
         return [f"ros2 topic pub -r {PUBLISH_RATE_HZ} /cmd_pose geometry_msgs/msg/Pose '{_yaml_flow(self.cmd_pose)}'",
                 f"ros2 topic pub -r {PUBLISH_RATE_HZ} /cmd_vel geometry_msgs/msg/Twist '{_yaml_flow(self.cmd_vel)}'"]
 
+    def steps(self) -> list[dict]:
+        """The behaviour's run, in order, with the terminal each command needs: the switch
+        returns; each publisher runs until Ctrl-C, so it gets a terminal of its own."""
+        pose, vel = self.publish_commands()
+        return [
+            {"terminal": 2, "title": f"Switch to {self.controller}", "commands": [self.switch_command()],
+             "until_stopped": False,
+             "note": "returns at once; the controller stands up and fades the policy in over "
+                     f"about {INIT_PLUS_FADE_S:g} s"},
+            {"terminal": 2, "title": "Hold the head angle (/cmd_pose)", "commands": [pose],
+             "until_stopped": True, "note": "keeps publishing until Ctrl-C"},
+            {"terminal": 3, "title": "Walk (/cmd_vel)", "commands": [vel], "until_stopped": True,
+             "note": "keeps publishing until Ctrl-C; the robot moves from now"},
+            {"terminal": 2, "title": "Stop", "commands": self.stop_commands(), "until_stopped": False,
+             "note": "first Ctrl-C in terminals 2 and 3; then stand still, or the e-stop (damping "
+                     "only: the robot sinks to the ground)"},
+        ]
+
+    def script(self) -> str:
+        """One bash script that runs the behaviour: the switch, both publishers in the
+        background, and on Ctrl-C both stopped and a stand-still sent."""
+        pose, vel = self.publish_commands()
+        return "\n".join([
+            "#!/usr/bin/env bash",
+            f"# gaitpref: {self.omega.gait}, {self.omega.velocity:+.3f} m/s, pitch {self.omega.pitch:+.3f} rad "
+            "on a Pupper v3 (after the one-time install). Ctrl-C stops it.",
+            f"{self.switch_command()} || exit 1",
+            f"{pose} &",
+            f"{vel} &",
+            f"stop() {{ kill $(jobs -p) 2>/dev/null; wait; {self.stop_commands()[0]}; exit 0; }}",
+            "trap stop INT TERM",
+            'echo "running; press Ctrl-C to stop and stand still"',
+            "wait",
+        ]) + "\n"
+
     def stop_commands(self) -> list[str]:
         """Stand still; then the e-stop (every controller sends zero kp, damping only: the robot
         sinks to the ground)."""
@@ -116,6 +183,9 @@ class RobotCommand:
             "observation_desired_up": [round(float(v), 6) for v in self.desired_up],
             "shell": [self.switch_command(), *self.publish_commands()],
             "stop": self.stop_commands(),
+            "install": install_json(),
+            "steps": self.steps(),
+            "script": self.script(),
         }
 
     def text(self) -> str:
@@ -131,8 +201,10 @@ class RobotCommand:
             f"   {self.service_call()}",
             "",
             f"2. then send the commands (the controller zeroes them on activation; it moves to the "
-            f"default pose and fades the policy in over the next {INIT_PLUS_FADE_S:g} s):",
-            *(f"   {line}" for line in self.publish_commands()),
+            f"default pose and fades the policy in over the next {INIT_PLUS_FADE_S:g} s); each "
+            "runs until Ctrl-C, so one terminal each (terminal 1 runs the robot's launch):",
+            *(f"   terminal {step['terminal']}: {step['commands'][0]}" for step in self.steps()
+              if step["until_stopped"]),
             f"   (the policy then sees desired world z in the body frame = ({up}))",
             "",
             "3. stop: Ctrl-C the publishers, then stand still with",
@@ -141,6 +213,10 @@ class RobotCommand:
             f"   {self.stop_commands()[1]}",
         ]
         return "\n".join(lines)
+
+
+def install_json() -> list[dict]:
+    return [{"title": t, "where": w, "commands": list(c), "note": n} for t, w, c, n in INSTALL]
 
 
 def robot_command(omega: Omega | str | Sequence[float]) -> RobotCommand:
