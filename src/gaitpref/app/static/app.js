@@ -5,12 +5,13 @@
 // still being simulated, and every wait shows what is happening beside the pressed control and
 // in the panel that will change.
 import { api, stream } from "/static/api.js";
-import { play, continueWith, loadModel, renderMode, setWaiting, stop } from "/static/viewer.js";
+import { play, continueWith, loadModel, renderMode, setWaiting, stop, warmUp } from "/static/viewer.js";
 
 const $ = sel => document.querySelector(sel);
 const $$ = sel => [...document.querySelectorAll(sel)];
 const MAX_DESCRIPTION = 500;
 const RECENT_KEY = "gaitpref.recent", OWNED_KEY = "gaitpref.owned", RECENT_MAX = 8;
+const POLL_MS = 1000; // a reloaded page asks this often how a session's running request goes
 
 const state = {
   session: null, description: "", history: null, // the session's rounds, as the server has them
@@ -104,7 +105,7 @@ function startProgress(noteSel, panelSel) {
 function setBusy(busy) {
   state.busy = busy;
   for (const id of ["#propose", "#learn", "#learn-anyway", "#refine", "#save", "#save-new"]) $(id).disabled = busy;
-  if (!busy) updateControls();
+  updateControls();
 }
 
 // Run fn(progress) as the page's one request at a time; a failure is shown in errorSel and the
@@ -113,6 +114,7 @@ async function busyDo({ note, panel, error }, fn) {
   if (state.busy) return;
   setBusy(true);
   clearErrors("#describe-error", "#rank-error", "#learned-error");
+  if (note !== "#save-note") say("#save-note", ""); // "Saved X" was about the result before this
   const progress = startProgress(note, panel);
   const gen = state.gen;
   state.changed = false; // set once the request's answer starts replacing what is on screen
@@ -228,15 +230,47 @@ function buildCard(c) {
     e.preventDefault();
     const dragged = e.dataTransfer.getData("text/plain"), isAfter = after(e, li.getBoundingClientRect());
     clearDrop();
-    if (!dragged || dragged === c.id || !state.order.includes(dragged) || viewOnly()) return;
-    state.order.splice(state.order.indexOf(dragged), 1);
-    const j = state.order.indexOf(c.id) + (isAfter ? 1 : 0);
-    state.order.splice(j, 0, dragged);
-    if (state.tie.has(state.order[0])) state.tie.delete(state.order[0]);
-    edited();
-    announce(`${labelOf(dragged)} moved to place ${j + 1}. Ranking: ${rankingText()}`);
+    dropAt(dragged, c.id, isAfter);
+  });
+  // Touch and pen: pointer events (a phone sends no HTML drag events). The card's top bar is
+  // the handle (touch-action: none), so a swipe anywhere else still scrolls the page.
+  head.addEventListener("pointerdown", e => {
+    if (e.pointerType === "mouse" || viewOnly()) return;
+    e.preventDefault();
+    document.body.dataset.input = "touch";
+    head.setPointerCapture(e.pointerId);
+    li.classList.add("touch-dragging");
+    let target = null, isAfter = false;
+    const over = ev => {
+      clearDrop();
+      if (ev.clientY < 48) window.scrollBy(0, -16); else if (ev.clientY > window.innerHeight - 48) window.scrollBy(0, 16);
+      const under = document.elementFromPoint(ev.clientX, ev.clientY);
+      target = under && under.closest("#cards .card");
+      if (target === li) target = null;
+      if (target) {
+        isAfter = after(ev, target.getBoundingClientRect());
+        target.classList.add(isAfter ? "drop-after" : "drop-before");
+      }
+    };
+    const end = ev => {
+      for (const [k, f] of [["pointermove", over], ["pointerup", end], ["pointercancel", end]]) head.removeEventListener(k, f);
+      li.classList.remove("touch-dragging"); clearDrop();
+      if (target && ev.type === "pointerup") { dropAt(c.id, target.dataset.id, isAfter); li.focus({ preventScroll: true }); }
+    };
+    for (const [k, f] of [["pointermove", over], ["pointerup", end], ["pointercancel", end]]) head.addEventListener(k, f);
   });
   return li;
+}
+
+// Put candidate `dragged` just before (or after) candidate `onto`: a mouse drop or a touch drag.
+function dropAt(dragged, onto, isAfter) {
+  if (!dragged || dragged === onto || !state.order.includes(dragged) || viewOnly()) return;
+  state.order.splice(state.order.indexOf(dragged), 1);
+  const j = state.order.indexOf(onto) + (isAfter ? 1 : 0);
+  state.order.splice(j, 0, dragged);
+  if (state.tie.has(state.order[0])) state.tie.delete(state.order[0]);
+  edited();
+  announce(`${labelOf(dragged)} moved to place ${j + 1}. Ranking: ${rankingText()}`);
 }
 
 function clearDrop() { $$(".drop-before, .drop-after").forEach(e => e.classList.remove("drop-before", "drop-after")); }
@@ -305,11 +339,11 @@ function showCandidates(data, { ranking = null } = {}) {
   layoutCards();
   $("#learn-confirm").hidden = true;
   $("#rank").hidden = false;
-  for (const c of data.candidates) {
-    const canvas = ol.querySelector(`.card[data-id="${c.id}"] canvas`);
-    play(canvas, c.poses || c.video_url, { partial: !!c.poses });
-  }
+  const playing = data.candidates.map(c =>
+    play(ol.querySelector(`.card[data-id="${c.id}"] canvas`), c.poses || c.video_url, { partial: !!c.poses }));
   ol.dataset.playing = String(data.round);
+  // when every card shows motion: what a person sees as "the candidates are playing"
+  return Promise.all(playing.map(h => h.then(x => x.moving))).then(times => Math.max(...times));
 }
 
 // The whole rollouts of the candidates on screen (after a preview): measured figures, full clips.
@@ -356,15 +390,24 @@ function showResultInfo(r) {
     `head ${u.pitch == null ? "not pinned down" : `± ${deg(u.pitch)}°`}`);
   add("Omega (as deployed)", `[${r.omega_deployed.map(x => x.toFixed(3)).join(", ")}]`);
   if (r.summary) add("Measured in the simulation", `${measuredText(r.summary).replace(/^measured /, "")}${r.summary.fell ? ", fell" : ""}`);
-  const robot = r.robot;
-  $("#robot-text").textContent = `Activate the controller ${robot.controller} (the others off), then publish ` +
-    `/cmd_pose and /cmd_vel; the controller fades the policy in over about 2 s.`;
-  $("#robot-shell").textContent = robot.shell.join("\n");
-  $("#robot-stop").textContent = robot.stop.join("   then   ");
-  say("#copy-note", "");
+  renderRobot(r.robot);
   if (r.mp4_url) $("#learned-mp4").href = r.mp4_url;
   $("#learned-mp4").hidden = !r.mp4_url;
   updateControls();
+}
+
+// The robot's steps as an owner follows them: the one-time install, then this behaviour's
+// commands in order, each with the terminal it runs in (a `pub -r` runs until Ctrl-C).
+function renderRobot(robot) {
+  const step = (title, where, commands, note) => el("li", {}, el("strong", { text: title }),
+    where ? el("span", { class: "where", text: ` (${where})` }) : "",
+    el("pre", { class: "shell", text: commands.join("\n") }), note ? el("p", { class: "hint", text: capital(note) + "." }) : "");
+  $("#robot-install-steps").replaceChildren(...robot.install.map(s => step(s.title, s.where, s.commands, s.note)));
+  $("#robot-steps").replaceChildren(...robot.steps.map(s => step(s.title, `terminal ${s.terminal}`, s.commands, s.note)));
+  $("#robot-text").textContent = `It runs as the controller ${robot.controller}; terminal 1 keeps the robot's launch running. ` +
+    "Open terminals 2 and 3 on the robot (ssh), with the workspace sourced.";
+  $("#robot-shell").textContent = robot.script;
+  say("#copy-note", "");
 }
 
 async function showResult(r) {
@@ -416,7 +459,10 @@ function updateControls() {
   const latest = state.history && state.history.rounds.find(r => r.round === state.latest);
   $("#learn").disabled = state.busy || past || !state.candidates.length;
   $("#refine").disabled = state.busy || !latest || !latest.result;
-  if (!state.busy) say("#refine-note", latest && !latest.result && state.result ? `Rank round ${state.latest} first, then refine again.` : "");
+  // "rank round N first" holds only while nothing runs: it goes once round N is being learned
+  if (!$("#refine-note").classList.contains("busy")) {
+    say("#refine-note", !state.busy && latest && !latest.result && state.result ? `Rank round ${state.latest} first, then refine again.` : "");
+  }
   $("#save").disabled = state.busy || !state.result;
   const notice = $("#past-round");
   notice.hidden = !past;
@@ -457,8 +503,31 @@ function renderRecent() {
   }
 }
 
+// Characters as the server counts them (code points: an emoji is one).
+function chars(text) { return [...text].length; }
+
 function updateCounter() {
-  $("#char-count").textContent = `${$("#description").value.length} / ${MAX_DESCRIPTION}`;
+  $("#char-count").textContent = `${chars($("#description").value)} / ${MAX_DESCRIPTION}`;
+}
+
+// Text over the limit (a paste, a drop) is cut here, never silently by the browser: the note
+// says so beside the description until the text is edited again.
+function cutNote(was) {
+  const note = $("#cut-note");
+  note.hidden = !was;
+  note.textContent = was ? `Cut to ${MAX_DESCRIPTION} characters: the text was ${was} characters long, and only ` +
+    `its first ${MAX_DESCRIPTION} are used.` : "";
+  updateDescriptionNote();
+}
+
+function descriptionEdited() {
+  const desc = $("#description"), n = chars(desc.value);
+  if (n > MAX_DESCRIPTION) { desc.value = [...desc.value].slice(0, MAX_DESCRIPTION).join(""); cutNote(n); }
+  else if (!$("#cut-note").hidden) cutNote(0);
+  // "not understood" was said of the session's description, not of new text
+  if (desc.value.trim() !== state.description) showUnderstanding(null);
+  updateCounter();
+  if (desc.value.trim()) clearErrors("#describe-error");
 }
 
 function blank() {
@@ -468,28 +537,119 @@ function blank() {
   $("#recent").open = true;
 }
 
+// Messages belong to the session on screen: they go when another session (or none) is shown.
+function clearSessionMessages() {
+  clearErrors("#describe-error", "#rank-error", "#learned-error", "#library-error");
+  for (const note of ["#save-note", "#library-note", "#copy-note", "#refine-note"]) {
+    if (!$(note).classList.contains("busy")) say(note, "");
+  }
+  $("#save-as-new").hidden = true; $("#learn-confirm").hidden = true;
+  showUnderstanding(null);
+}
+
+// Beside the description: whether the generator understood it (the offline prior says so
+// when it is far from every behaviour it knows: another language, emoji, gibberish).
+function showUnderstanding(u) {
+  const note = $("#understood-note");
+  note.hidden = !(u && u.understood === false);
+  note.textContent = note.hidden ? "" : "This description was not understood: it is far from every behaviour " +
+    `the app knows (the closest, “${u.nearest}”, matches ${Math.round(100 * u.match)} %), so these candidates are ` +
+    "a broad guess. Describe it in English words: how fast, which way, head up or down, a trot, pace or bound.";
+  updateDescriptionNote();
+}
+function updateDescriptionNote() {
+  $("#description-note").hidden = $("#understood-note").hidden && $("#cut-note").hidden;
+}
+
 // Show what the URL names, from the server: the session's round (its ranking, the result it led
-// to) and the rounds so far. Also what the page goes back to when a request fails.
+// to) and the rounds so far; a request of the session still running is waited for again (a
+// reload at any moment of a wait comes back to it). Also what the page goes back to when a
+// request fails.
 async function showFromUrl({ keepErrors = false } = {}) {
   const gen = ++state.gen;
+  if (state.stopResume) state.stopResume();
   const want = urlState();
-  if (!keepErrors) clearErrors("#describe-error", "#rank-error", "#learned-error");
-  if (!want.session) { blank(); return; }
+  if (!keepErrors) clearErrors("#describe-error", "#rank-error", "#learned-error", "#library-error");
+  if (want.session !== state.session) { // nothing of the last session stays while this one loads
+    clearSessionMessages();
+    state.session = want.session; state.history = null; state.candidates = []; state.round = state.latest = 0;
+    $("#rank").hidden = true; $("#cards").innerHTML = ""; hideResult(); renderRounds();
+  }
+  if (!want.session) { blank(); refreshLibrary().catch(() => {}); return; }
   const h = await api("GET", `/api/sessions/${want.session}`);
   if (gen !== state.gen) return;
   state.session = h.session_id; state.history = h; state.latest = h.round;
-  const r = h.rounds.find(x => x.round === want.round) || h.rounds[h.rounds.length - 1];
   state.description = h.description;
-  $("#description").value = h.description; updateCounter();
+  $("#description").value = h.description; updateCounter(); cutNote(0);
   $("#n").value = String(h.n);
+  showUnderstanding(h.understanding);
+  remember(h.session_id, h.description);
+  $("#recent").open = false;
+  refreshLibrary().catch(e => showError("#library-error", e.message));
+  if (!h.rounds.length) { // a new session: its first round is being made, or a stop cut it off
+    renderRounds(); updateControls();
+    if (h.working) await resume(h, gen);
+    else showError("#describe-error", "This session's candidates were never finished: the server stopped or " +
+      "failed before they were ready. Press Show candidates to try again.");
+    return;
+  }
+  const r = h.rounds.find(x => x.round === want.round) || h.rounds[h.rounds.length - 1];
   showCandidates({ ...r, session_id: h.session_id, description: h.description }, { ranking: r.ranking });
   // the result on screen: this round's, else (a new round not ranked yet) the one it started from
   const result = r.result || [...h.rounds].reverse().find(x => x.round < r.round && x.result)?.result;
   if (result) await showResult(result); else hideResult();
+  if (gen !== state.gen) return;
   renderRounds(); updateControls();
-  remember(h.session_id, h.description);
-  $("#recent").open = false;
   finishCandidates({ round: r.round, candidates: r.candidates });
+  if (h.working) await resume(h, gen);
+}
+
+// A session whose request is still running when the page (re)loads it: the wait as the
+// request's own page showed it (progress beside the control and in the panel that will
+// change, the preview playing), asked about every POLL_MS, then what it made.
+async function resume(h, gen) {
+  const w = h.working;
+  const where = w.kind === "result" ? ["#learn-note", "#learned-progress"]
+    : [w.round === 1 ? "#propose-note" : "#refine-note", "#rank-progress"];
+  setBusy(true);
+  const progress = startProgress(...where);
+  let finished = false;
+  const end = () => { if (!finished) { finished = true; progress.done(); setBusy(false); state.stopResume = null; } };
+  state.stopResume = end;
+  document.body.dataset.resumed = w.kind;
+  let previewed = false, learned = false, cur = h;
+  try {
+    if (w.kind === "round") { $("#rank").hidden = false; keepInView($(where[0]), $("#rank-progress")); }
+    while (cur.working && cur.working.kind === w.kind && cur.working.round === w.round) {
+      const x = cur.working;
+      progress.set(x.text);
+      if (x.kind === "round" && x.preview && !previewed) {
+        previewed = true;
+        showCandidates(x.preview);
+      } else if (x.kind === "result") {
+        $("#learned").hidden = false;
+        if (x.learned && !learned) { learned = true; showResultInfo(x.learned); }
+        if (x.preview && !previewed) {
+          previewed = true;
+          play($("#learned-canvas"), x.preview.poses, { partial: true });
+          $("#learned-status").dataset.state = "playing";
+          $("#learned-status").textContent = `Playing the first ${x.preview.preview_seconds} s of what it learned in round ${x.round}; simulating the rest`;
+        }
+      }
+      await new Promise(done => setTimeout(done, POLL_MS));
+      if (gen !== state.gen) return;
+      cur = await api("GET", `/api/sessions/${h.session_id}`);
+      if (gen !== state.gen) return;
+    }
+  } catch (e) {
+    if (gen === state.gen) showError(w.kind === "result" ? "#rank-error" : "#describe-error", e.message);
+    return;
+  } finally {
+    delete document.body.dataset.resumed;
+    if (gen === state.gen) end();
+  }
+  if (w.kind === "round") go(h.session_id, w.round, true);
+  await showFromUrl();
 }
 
 async function refreshHistory() {
@@ -513,24 +673,33 @@ async function propose(ev) {
     keepInView($("#propose-note"), $("#rank-progress"));
     let previewed = false;
     const clicked = performance.now();
+    delete document.body.dataset.candidatesPlayingMs;
     const data = await stream("/api/sessions", { description, n }, event => {
       if (gen !== state.gen) return;
       if (event.event === "progress") progress.set(event.text);
+      if (event.event === "session") {
+        // the session exists from now: in the URL and the recent list, so a reload finds it
+        state.changed = true; // a failure from now shows this session, which exists
+        state.session = event.session_id; state.description = description; state.history = null; state.latest = 0;
+        clearSessionMessages(); showUnderstanding(event.understanding);
+        hideResult(); renderRounds();
+        go(event.session_id, 1);
+        remember(event.session_id, description);
+      }
       if (event.event === "preview") {
         previewed = true;
-        document.body.dataset.candidatesPlayingMs = String(Math.round(performance.now() - clicked));
-        state.session = event.session_id; state.history = null; state.latest = 0;
-        hideResult(); renderRounds();
-        showCandidates(event);
+        showCandidates(event).then(t => { document.body.dataset.candidatesPlayingMs = String(Math.round(t - clicked)); });
         $("#cards .card").focus({ preventScroll: true });
         keepInView($("#propose-note"), $("#rank-progress"), $("#cards .card canvas"));
       }
     });
-    remember(data.session_id, description);
     if (gen !== state.gen) return;
     state.session = data.session_id;
-    go(data.session_id, 1);
-    if (!previewed) { hideResult(); showCandidates(data); }
+    go(data.session_id, 1, true);
+    if (!previewed) {
+      hideResult();
+      showCandidates(data).then(t => { document.body.dataset.candidatesPlayingMs = String(Math.round(t - clicked)); });
+    }
     progress.done();
     await refreshHistory();
     await finishCandidates(data);
@@ -560,6 +729,7 @@ async function learn() {
   await busyDo({ note: "#learn-note", panel: "#learned-progress", error: "#rank-error" }, async (progress, gen) => {
     progress.set("learning from your ranking");
     const clicked = performance.now();
+    delete document.body.dataset.learnedPlayingMs;
     if ($("#learned").hidden) {
       $("#learned").hidden = false;
       $("#learned-status").dataset.state = "loading"; $("#learned-status").textContent = "Learning from your ranking…";
@@ -572,18 +742,21 @@ async function learn() {
       if (event.event === "progress") progress.set(event.text);
       if (event.event === "learned") showResultInfo(event);
       if (event.event === "preview") {
-        play($("#learned-canvas"), event.poses, { partial: true });
+        play($("#learned-canvas"), event.poses, { partial: true }).then(h => h.moving).then(t => {
+          document.body.dataset.learnedPlayingMs = String(Math.round(t - clicked)); });
         status.dataset.state = "playing";
         status.textContent = `Playing the first ${event.preview_seconds} s of what it learned in round ${round}; simulating the rest`;
         $("#learned-h").focus({ preventScroll: true });
-        document.body.dataset.learnedPlayingMs = String(Math.round(performance.now() - clicked));
         keepInView($("#learn-note"), $("#learned-progress"), $("#learned .viewer-wrap"));
       }
     });
     if (gen !== state.gen) return;
     showResultInfo(r);
     if ($("#learned-canvas").dataset.partial === "true") await continueWith($("#learned-canvas"), r.video_url);
-    else await play($("#learned-canvas"), r.video_url);
+    else {
+      const h = await play($("#learned-canvas"), r.video_url);
+      h.moving.then(t => { document.body.dataset.learnedPlayingMs = String(Math.round(t - clicked)); });
+    }
     status.dataset.state = "playing";
     status.textContent = `Playing what it learned in round ${r.round}`;
     if (document.activeElement === document.body || document.activeElement === $("#learn")) $("#learned-h").focus({ preventScroll: true });
@@ -597,6 +770,7 @@ async function refine() {
     progress.set("simulating candidates around what it learned");
     keepInView($("#refine-note"), $("#rank-progress"));
     const shown = event => {
+      go(session, event.round); // the new round is in the URL from its first frames
       showCandidates(event);
       $("#rank").scrollIntoView({ block: "start" });
       $("#cards .card").focus({ preventScroll: true });
@@ -608,7 +782,6 @@ async function refine() {
       if (event.event === "preview") { previewed = true; shown(event); }
     });
     if (gen !== state.gen) return;
-    go(session, data.round);
     if (!previewed) shown(data);
     progress.done();
     await refreshHistory();
@@ -635,48 +808,74 @@ async function save(name) {
     const owned = load(OWNED_KEY, {}); owned[b.id] = session; keep(OWNED_KEY, owned);
     $("#save-name").value = "";
     progress.done();
-    say("#save-note", `Saved “${b.name}” to the library.`);
     await refreshLibrary(b.id);
+    if (state.session === session) say("#save-note", `Saved “${b.name}” to the library.`);
   });
 }
 
 // ---- library -------------------------------------------------------------------------------------
-async function refreshLibrary(highlight) {
+// Who may change an entry: the session it was saved from (its id is the key). This browser
+// knows the entries it saved, and the server lists those of the session on screen.
+function editableKeys() {
+  const keys = { ...load(OWNED_KEY, {}) };
+  if (state.history && state.history.saved) for (const id of state.history.saved) keys[id] = state.history.session_id;
+  return keys;
+}
+
+// focus: "rename:ID" (its Rename button), "play:ID" (its Play button), or "heading".
+async function refreshLibrary(highlight, focus) {
   const data = await api("GET", "/api/behaviours");
-  const ul = $("#behaviours"), owned = load(OWNED_KEY, {});
+  const ul = $("#behaviours"), keys = editableKeys();
+  clearErrors("#library-error"); // an error was about a form that is rebuilt now
   ul.innerHTML = "";
-  if (!data.behaviours.length) { ul.append(el("li", { class: "hint", text: "Nothing saved yet." })); return; }
+  if (!data.behaviours.length) {
+    ul.append(el("li", { class: "hint", text: "Nothing saved yet." }));
+    if (focus) $("#library-h").focus();
+    return;
+  }
   for (const b of data.behaviours) {
     const li = el("li", { class: `item${b.id === highlight ? " new" : ""}`, "data-id": b.id });
     const name = el("span", { class: "name", text: b.name });
     const actions = el("span", { class: "actions" },
-      el("button", { type: "button", text: "Play", "aria-label": `Play ${b.name}`, onclick: async () => {
+      el("button", { type: "button", class: "play", text: "Play", "aria-label": `Play ${b.name}`, onclick: async () => {
         $("#library-viewer").hidden = false;
         $("#library-status").textContent = `${b.name}: ${b.omega_words}`;
         await play($("#library-canvas"), b.video_url);
       } }));
-    if (owned[b.id]) {
-      actions.append(el("button", { type: "button", text: "Rename", "aria-label": `Rename ${b.name}`, onclick: () => renameForm(li, b, owned[b.id]) }),
-        el("button", { type: "button", text: "Delete", "aria-label": `Delete ${b.name}`, onclick: () => deleteConfirm(li, b, owned[b.id]) }));
+    const key = keys[b.id];
+    if (key) {
+      actions.append(el("button", { type: "button", class: "rename", text: "Rename", "aria-label": `Rename ${b.name}`, onclick: () => renameForm(li, b, key) }),
+        el("button", { type: "button", class: "delete", text: "Delete", "aria-label": `Delete ${b.name}`, onclick: () => deleteConfirm(li, b, key) }));
     }
     actions.append(el("a", { href: b.export_url, download: `${b.name}.json`, text: "Export JSON" }),
       el("a", { href: b.mp4_url, target: "_blank", rel: "noopener", text: "MP4" }));
-    li.append(name, actions, el("span", { class: "meta", text: `“${b.description}” → ${b.omega_words}` }));
+    li.append(name, key ? el("span", { class: "yours", text: "yours" }) : "", actions,
+      key ? "" : el("span", { class: "rights", text: "Saved from another session: only that session can rename or delete it." }),
+      el("span", { class: "meta", text: `“${b.description}” → ${b.omega_words}` }));
     ul.append(li);
+  }
+  if (focus === "heading") $("#library-h").focus();
+  else if (focus) {
+    const [what, id] = focus.split(":");
+    const target = ul.querySelector(`li[data-id="${id}"] button.${what}`) || ul.querySelector(`li[data-id="${id}"] button.play`);
+    if (target) target.focus();
   }
 }
 
 function renameForm(li, b, session) {
+  say("#library-note", ""); clearErrors("#library-error");
   const input = el("input", { type: "text", maxlength: "100", value: b.name, "aria-label": `New name for ${b.name}` });
+  const cancel = () => refreshLibrary(undefined, `rename:${b.id}`).catch(e => showError("#library-error", e.message));
   const form = el("form", { class: "rename row" }, input, el("button", { type: "submit", text: "Save name" }),
-    el("button", { type: "button", text: "Cancel", onclick: () => refreshLibrary() }));
+    el("button", { type: "button", text: "Cancel", onclick: cancel }));
   input.addEventListener("input", () => clearErrors("#library-error"));
+  input.addEventListener("keydown", e => { if (e.key === "Escape") { e.preventDefault(); cancel(); } });
   form.addEventListener("submit", async e => {
     e.preventDefault();
     try {
       const out = await api("PATCH", `/api/behaviours/${b.id}`, { name: input.value.trim(), session_id: session });
+      await refreshLibrary(b.id, `rename:${b.id}`);
       say("#library-note", `Renamed to “${out.name}”.`);
-      await refreshLibrary(b.id);
     } catch (err) { showError("#library-error", err.message); input.focus(); }
   });
   li.querySelector(".name").replaceWith(form);
@@ -684,17 +883,20 @@ function renameForm(li, b, session) {
 }
 
 function deleteConfirm(li, b, session) {
+  say("#library-note", ""); clearErrors("#library-error");
+  // after the delete, focus goes to the next entry (else the one before, else the heading)
+  const next = li.nextElementSibling || li.previousElementSibling;
   const box = el("div", { class: "confirm row" }, el("span", { text: `Delete “${b.name}” from the library?` }),
     el("button", { type: "button", class: "danger", text: "Delete", onclick: async () => {
       try {
         await api("DELETE", `/api/behaviours/${b.id}`, { session_id: session });
         const owned = load(OWNED_KEY, {}); delete owned[b.id]; keep(OWNED_KEY, owned);
+        if (state.history && state.history.saved) state.history.saved = state.history.saved.filter(id => id !== b.id);
+        await refreshLibrary(undefined, next && next.dataset.id ? `play:${next.dataset.id}` : "heading");
         say("#library-note", `Deleted “${b.name}”.`);
-        await refreshLibrary();
-        $("#library-h").focus();
       } catch (err) { showError("#library-error", err.message); }
     } }),
-    el("button", { type: "button", text: "Keep it", onclick: () => refreshLibrary() }));
+    el("button", { type: "button", text: "Keep it", onclick: () => refreshLibrary(undefined, `rename:${b.id}`) }));
   li.append(box);
   box.querySelector("button").focus();
 }
@@ -721,13 +923,10 @@ function init() {
   });
   $("#save-new").addEventListener("click", () => save($("#save-new").dataset.name));
   $("#replay-rounds").addEventListener("click", replayRounds);
-  $("#copy-robot").addEventListener("click", () => copy(state.result.robot.shell.join("\n")));
+  $("#copy-robot").addEventListener("click", () => copy(state.result.robot.script));
   $("#copy-robot-json").addEventListener("click", () => copy(JSON.stringify(state.result.robot, null, 2)));
   const desc = $("#description");
-  desc.addEventListener("input", () => {
-    updateCounter();
-    if (desc.value.trim()) clearErrors("#describe-error");
-  });
+  desc.addEventListener("input", descriptionEdited);
   $("#n").addEventListener("input", () => { const n = Number($("#n").value); if (Number.isInteger(n) && n >= 2 && n <= 9) clearErrors("#describe-error"); });
   $("#save-name").addEventListener("input", () => { clearErrors("#learned-error"); $("#save-as-new").hidden = true; say("#save-note", ""); });
   desc.addEventListener("keydown", e => {
@@ -736,8 +935,12 @@ function init() {
   window.addEventListener("popstate", () => showFromUrl().catch(e => showError("#describe-error", e.message)));
   window.addEventListener("resize", () => { if (state.candidates.length) updateAxis(); });
   $$(".note").forEach(noteParts);
-  loadModel().catch(e => showError("#describe-error", e.message));
-  refreshLibrary().catch(e => showError("#library-error", e.message));
+  // help for the way this person ranks: touch (a phone) or mouse and keys
+  const coarse = matchMedia("(pointer: coarse)");
+  const inputMode = () => { document.body.dataset.input = coarse.matches ? "touch" : "keys"; };
+  inputMode(); coarse.addEventListener("change", inputMode);
+  loadModel().then(() => new Promise(done => (window.requestIdleCallback || setTimeout)(done))).then(warmUp)
+    .catch(e => showError("#describe-error", e.message));
   renderRecent();
   if (!urlState().session) $("#recent").open = true;
   showFromUrl().catch(e => showError("#describe-error", `Could not restore that session: ${e.message}`));

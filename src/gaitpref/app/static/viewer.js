@@ -104,6 +104,13 @@ class GLStage {
     this.camera = new THREE.PerspectiveCamera(40, 1.5, 0.02, 30);
     this.camera.up.copy(UP);
   }
+  // Compile the shaders now, on an idle page: in software WebGL the first render stalls the
+  // page for seconds, which would otherwise fall on the first preview.
+  warm() {
+    this.renderer.setSize(64, 48, false);
+    this.renderer.compile(this.scene, this.camera);
+    this.renderer.render(this.scene, this.camera);
+  }
   draw(view, frame) {
     const p = view.poses, nb = p.n_bodies;
     for (let b = 0; b < nb; b++) {
@@ -227,6 +234,10 @@ function getStage() {
   return stagePromise;
 }
 
+export function warmUp() {
+  return getStage().then(stage => { if (stage.warm) stage.warm(); });
+}
+
 export function renderMode() {
   return stagePromise ? stagePromise.then(s => (s instanceof GLStage ? "webgl" : "2d")) : Promise.resolve("pending");
 }
@@ -272,6 +283,11 @@ function tick(now) {
       view.frames += 1;
       view.canvas.dataset.frame = String(frame);
       view.canvas.dataset.drawn = String(view.frames);
+      // moving: a second, different pose is on screen (what a person sees as playing)
+      if (view.firstFrame === undefined) view.firstFrame = frame;
+      else if (frame !== view.firstFrame && view.resolveMoving) {
+        view.resolveMoving(performance.now()); view.resolveMoving = null;
+      }
       if (view.onFrame) view.onFrame(frame, n);
     }
   });
@@ -284,23 +300,32 @@ function viewOf(canvas) {
 }
 
 // Play a rollout in `canvas`, looping: `source` is its poses URL or the poses themselves (a
-// preview sent inline). Returns a handle with stop().
+// preview sent inline). Returns a handle with stop() and `moving`, a promise of the time
+// (performance.now()) a second, different frame was drawn. What was drawn before is cleared
+// at once, so a canvas never shows the last rollout while the next one loads.
 export async function play(canvas, source, { onFrame, partial = false } = {}) {
   const old = viewOf(canvas);
   if (old) views.delete(old);
   const view = { canvas, ctx: canvas.getContext("2d"), poses: null, start: performance.now(), frame: -1,
     frames: 0, dirty: true, drawnAt: 0, onFrame, url: typeof source === "string" ? source : null };
+  view.moving = new Promise(resolve => { view.resolveMoving = resolve; });
+  blankCanvas(canvas, view.ctx);
   views.add(view);
   if (observer) observer.observe(canvas);
   await getStage();
   const poses = typeof source === "string" ? await loadPoses(source) : source;
-  if (!views.has(view)) return { stop() {}, view };  // replaced while loading
+  if (!views.has(view)) return { stop() {}, view, moving: view.moving };  // replaced while loading
   view.poses = poses;
   view.start = performance.now();
   canvas.dataset.rollout = view.url || "preview";
   canvas.dataset.partial = String(!!partial);
   if (!running) { running = true; requestAnimationFrame(tick); }
-  return { stop: () => views.delete(view), view };
+  return { stop: () => views.delete(view), view, moving: view.moving };
+}
+
+function blankCanvas(canvas, ctx) {
+  delete canvas.dataset.rollout;
+  ctx.fillStyle = "#cfd6df"; ctx.fillRect(0, 0, canvas.width, canvas.height);
 }
 
 // The whole rollout of what `canvas` previews now: playback goes on from the frame on screen
@@ -320,4 +345,5 @@ export async function continueWith(canvas, posesUrl) {
 export function stop(canvas) {
   const view = viewOf(canvas);
   if (view) views.delete(view);
+  blankCanvas(canvas, canvas.getContext("2d"));
 }
