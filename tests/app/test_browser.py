@@ -9,17 +9,13 @@ the phone layout."""
 from __future__ import annotations
 
 import json
-import shutil
 import threading
 from pathlib import Path
 
 import pytest
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        # WebGL in software (SwiftShader): there is no GPU here
-        "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+from gaitpref.bench.browser import ARGS, CHROMIUM
+
 AXE = Path(__file__).parent / "axe" / "node_modules" / "axe-core" / "axe.min.js"
 SHOTS = Path("/tmp/gaitpref-e2e")  # the screenshots, to look at
 
@@ -323,3 +319,199 @@ def test_study_page_runs_a_trial(page, server):
     finally:
         conn.close()
     assert row is not None and sorted(json.loads(row[0]).values()) == [1, 3, 5, 7]
+
+
+def _block_simulator(server, count: int = 2) -> list[threading.Thread]:
+    """Someone else's requests, taking the simulator first: a wait long enough to reload in."""
+    threads = [threading.Thread(target=lambda i=i: server.client().post(
+        "/api/sessions", json={"description": f"someone else's nine dogs {i}", "n": 9}))
+        for i in range(count)]
+    for t in threads:
+        t.start()
+    return threads
+
+
+def test_a_page_a_person_can_trust(page, server, client):
+    """Issue 22: a reload at any point of a wait comes back to the session and its wait (the
+    direction words on the way); messages go with their place; the robot steps; the gait in
+    one sentence; not understood and cut descriptions said beside them; the library's rights,
+    focus and Escape; touch dragging and its help on a phone."""
+    page.goto(server.url + "/")
+    page.wait_for_function("document.body.dataset.app === 'ready'")
+
+    # 5. a pasted text over the limit is cut, and the page says so beside the description
+    page.context.grant_permissions(["clipboard-read", "clipboard-write"])
+    page.evaluate("navigator.clipboard.writeText('a dog '.repeat(400))")
+    page.focus("#description")
+    page.keyboard.press("Control+V")
+    assert page.evaluate("document.querySelector('#description').value.length") == 500
+    assert "the text was 2400 characters long" in page.inner_text("#cut-note")
+    page.keyboard.press("Backspace")  # edited: the note has said its piece
+    assert page.locator("#cut-note").is_hidden()
+
+    # 1. a new session is in the URL and the recent list from its first line; a reload in the
+    # middle of the wait comes back to it and to its wait
+    blockers = _block_simulator(server)
+    page.fill("#description", "a nervous rescue dog creeping forward")
+    page.fill("#n", "2")
+    page.click("#propose")
+    page.wait_for_function("location.hash.includes('session=')", timeout=30_000)
+    hash_ = page.evaluate("location.hash")
+    sid = hash_.split("session=")[1].split("&")[0]
+    assert "a nervous rescue dog creeping forward" in page.locator("#recent-list").inner_text()
+    assert page.locator("#cards .card").count() == 0  # nothing simulated yet: it waits
+    page.reload()
+    page.wait_for_selector("body[data-resumed='round']", timeout=15_000)
+    assert page.evaluate("location.hash") == hash_
+    assert page.input_value("#description") == "a nervous rescue dog creeping forward"
+    assert page.locator("#rank-progress").is_visible() and page.locator("#propose-note.busy").count() == 1
+    page.wait_for_selector("#cards[data-ready='1']", timeout=120_000)
+    assert page.locator("body[data-resumed]").count() == 0 and not page.evaluate("document.body.dataset.busy")
+    for t in blockers:
+        t.join()
+    # the direction words: every candidate creeps forward (the nearest entries back away)
+    assert all(c["omega"][0] > 0 for c in client.get(f"/api/sessions/{sid}").json()["rounds"][0]["candidates"])
+
+    # ... and a reload while it learns comes back to the learning
+    page.focus("#cards .card >> nth=1")
+    page.keyboard.press("ArrowLeft")
+    blockers = _block_simulator(server)
+    page.wait_for_timeout(500)  # they have the simulator
+    page.click("#learn")
+    # the ranking is stored before its fit starts: reload once the server has it
+    import time
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not client.get(f"/api/sessions/{sid}").json()["rounds"][0]["ranking"]:
+        time.sleep(0.05)
+    page.reload()
+    page.wait_for_selector("body[data-resumed='result']", timeout=15_000)
+    assert page.locator("#learned-progress").is_visible()
+    page.wait_for_selector("#learned-status[data-state='playing']", timeout=120_000)
+    page.wait_for_function("!document.body.dataset.busy", timeout=60_000)
+    for t in blockers:
+        t.join()
+    assert page.evaluate("location.hash") == hash_
+
+    # 4. the gait in one sentence, its spread without brackets in brackets
+    gait_line = page.locator("#confidence dd").nth(2).inner_text()
+    assert gait_line.count("(") <= 1, gait_line
+    # 3. the robot: first the one-time install with its commands, then this behaviour's steps,
+    # each publisher (runs until stopped) in its own terminal, and one script for all of it
+    page.click("#robot summary")
+    page.click("#robot-install summary")
+    install = page.inner_text("#robot-install-steps")
+    for word in ("gaitpref export learned", "scp ", "colcon build", "spawner"):
+        assert word in install
+    steps = page.locator("#robot-steps > li").all_inner_texts()
+    assert "switch_controllers" in steps[0]
+    pubs = [s for s in steps if "pub -r 10" in s]
+    assert len(pubs) == 2 and len({s.split("(terminal ")[1][0] for s in pubs}) == 2
+    assert "trap stop" in page.inner_text("#robot-shell")
+    shot(page, "5-robot-1280", full=True)
+
+    # 6 and 2. save; the note belongs to this session; a rename clash goes with its item
+    page.fill("#save-name", "trust one")
+    page.click("#save")
+    page.wait_for_selector("#behaviours li.item:has-text('trust one')", timeout=30_000)
+    page.fill("#save-name", "trust two")
+    page.click("#save")
+    page.wait_for_selector("#behaviours li.item:has-text('trust two')", timeout=30_000)
+    assert "Saved “trust two”" in page.inner_text("#save-note")
+    two = page.locator("#behaviours li.item:has-text('trust two')")
+    assert two.locator(".yours").count() == 1
+    two.get_by_role("button", name="Rename").click()
+    page.keyboard.press("Escape")  # Escape cancels, focus back on its Rename button
+    page.wait_for_selector("#behaviours form.rename", state="detached")
+    assert page.evaluate("document.activeElement.getAttribute('aria-label')") == "Rename trust two"
+    page.keyboard.press("Enter")
+    page.fill("#behaviours form.rename input", "TRUST ONE")
+    page.click("#behaviours form.rename button[type=submit]")
+    page.wait_for_selector("#library-error:not([hidden])")
+    assert "already" in page.inner_text("#library-error")
+    page.click("#behaviours form.rename button:has-text('Cancel')")
+    assert page.locator("#library-error").is_hidden()  # the clash went with its form
+    page.locator("#behaviours li.item:has-text('trust one')").get_by_role("button", name="Rename").click()
+    page.fill("#behaviours form.rename input", "trust won")
+    page.click("#behaviours form.rename button[type=submit]")
+    page.wait_for_selector("#behaviours li.item:has-text('trust won')")
+    assert page.evaluate("document.activeElement.getAttribute('aria-label')") == "Rename trust won"
+    # delete: focus on the next entry's Play
+    names = page.locator("#behaviours li.item .name").all_inner_texts()
+    page.locator("#behaviours li.item:has-text('trust two')").get_by_role("button", name="Delete").click()
+    page.click("#behaviours .confirm button.danger")
+    page.wait_for_function("!document.querySelector('#behaviours').textContent.includes('trust two')")
+    following = names[names.index("trust two") + 1] if names.index("trust two") + 1 < len(names) else None
+    focused = page.evaluate("document.activeElement.getAttribute('aria-label') || document.activeElement.id")
+    assert focused == (f"Play {following}" if following else "library-h"), focused
+    # who may change what, and why: another browser (no saved keys) on no session sees Play
+    # only, and says why; on the session's own link it may change what that session saved
+    page.evaluate("localStorage.removeItem('gaitpref.owned')")
+    page.goto(server.url + "/")
+    page.wait_for_selector("#behaviours li.item:has-text('trust won')")
+    won = page.locator("#behaviours li.item:has-text('trust won')")
+    assert won.get_by_role("button", name="Rename").count() == 0
+    assert "only that session can rename or delete it" in won.inner_text()
+    assert "Only the session a behaviour was saved from" in page.inner_text("#library-rights")
+    assert page.locator("#save-note .words").inner_text() == ""  # not under another page
+    page.goto(server.url + "/" + hash_)
+    page.wait_for_selector("#cards[data-ready]", timeout=60_000)
+    page.wait_for_function("document.querySelector('#behaviours li.item .yours') !== null", timeout=30_000)
+    assert page.locator("#behaviours li.item:has-text('trust won')").get_by_role("button", name="Rename").count() == 1
+
+    # 2. "rank round 2 first" goes while round 2 is learned; another session's result never shows
+    page.click("#refine")
+    page.wait_for_selector("#cards[data-ready='2']", timeout=90_000)
+    page.wait_for_function("!document.body.dataset.busy", timeout=60_000)
+    assert "Rank round 2 first" in page.inner_text("#refine-note")
+    page.focus("#cards .card >> nth=1")
+    page.keyboard.press("ArrowLeft")
+    page.click("#learn")
+    page.wait_for_selector("#learn-note.busy", timeout=10_000)
+    assert "Rank round 2" not in page.inner_text("#refine-note")
+    page.wait_for_function("!document.body.dataset.busy", timeout=90_000)
+    # 5. a description the prior does not understand says so beside it; switching sessions
+    # shows nothing of the last session's result, not even for a moment
+    page.fill("#description", "一只紧张的狗")
+    page.click("#propose")
+    page.wait_for_selector("#cards[data-ready='1']", timeout=90_000)
+    assert page.locator("#understood-note").is_visible() and "not understood" in page.inner_text("#understood-note")
+    shot(page, "6-not-understood-1280")
+    # sampled every 5 ms: the learned panel must never be up while this session is in the URL
+    page.evaluate("""() => { window.__sawOld = false; const here = location.hash;
+      setInterval(() => { if (location.hash === here && !document.querySelector('#learned').hidden)
+        window.__sawOld = true; }, 5); }""")
+    page.go_back()
+    page.wait_for_function(f"location.hash.includes('{sid}')")
+    page.wait_for_selector("#cards[data-ready]", timeout=60_000)
+    assert page.locator("#understood-note").is_hidden()  # it was said of the other session
+    page.go_forward()
+    page.wait_for_selector("#cards[data-ready='1']", timeout=60_000)
+    assert page.locator("#learned").is_hidden()
+    assert not page.evaluate("window.__sawOld")
+
+    # 7. the phone: touch help, and a touch drag moves the card (pointer events)
+    page.set_viewport_size({"width": 390, "height": 844})
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 5})
+    page.reload()
+    page.wait_for_selector("#cards[data-ready='1']", timeout=60_000)
+    page.wait_for_function("document.querySelector('#cards').dataset.axis === 'vertical'")
+    assert page.locator("#rank-help .touch-help").is_visible() and page.locator("#rank-help .keys-help").is_hidden()
+    before = card_labels(page)
+    second = page.locator("#cards .card >> nth=1").locator(".card-head")
+    second.scroll_into_view_if_needed()
+    first_box = page.locator("#cards .card >> nth=0").bounding_box()
+    box = second.bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    scroll = page.evaluate("scrollY")
+    cdp.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": [{"x": x, "y": y}]})
+    steps = 8
+    for k in range(1, steps + 1):  # up onto the top half of the first card
+        ty = y + (first_box["y"] + 10 - y) * k / steps
+        cdp.send("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": [{"x": x, "y": ty}]})
+    cdp.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+    page.wait_for_function(f"[...document.querySelectorAll('#cards .card .label')].map(e => e.textContent).join('') === '{before[1] + before[0]}'",
+                           timeout=5_000)
+    assert abs(page.evaluate("scrollY") - scroll) < 60  # the card moved, not the page
+    shot(page, "4-phone-touch-390", full=True)
+    assert not page.errors, page.errors

@@ -8,8 +8,17 @@ page uses (Accept: application/x-ndjson):
 - candidates_s: -> the whole round answered and every candidate's full playback data fetched;
 - learned_playing_s: Learn -> the learned behaviour's first pose frames delivered (target < 1 s);
 - learn_s: -> the result answered and its full playback data fetched.
-Last line: the four medians, `candidates_playing_s=... learned_playing_s=... candidates_s=...
-learn_s=...`. Targets are for a quiet machine; load from other processes shows up in full."""
+Then, where Playwright and Chromium are installed (scripts/install --test), the same through
+the page in headless Chromium (software WebGL), as a person sees it: the time from the click
+to the first frame drawn with motion (a second, different pose on every card's canvas; on the
+learned behaviour's), which the page records itself (body[data-candidates-playing-ms],
+[data-learned-playing-ms]):
+- page_candidates_moving_s: Show candidates -> every card moving;
+- page_learned_moving_s: Learn -> the learned behaviour moving.
+Last line: the medians, `candidates_playing_s=... learned_playing_s=... candidates_s=...
+learn_s=... page_candidates_moving_s=... page_learned_moving_s=...` (the page's two are
+"n/a" without a browser). Targets are for a quiet machine; load from other processes shows
+up in full."""
 
 from __future__ import annotations
 
@@ -115,6 +124,11 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"run {run + 1} {description!r}: candidates playing {playing:.2f} s, whole "
                           f"{t1 - t0:.2f} s; learned playing {learned_playing:.2f} s, whole "
                           f"{t3 - t2:.2f} s", flush=True)
+                page_figures = _page_runs(url, DESCRIPTIONS[:args.runs], args.n)
+                if page_figures is None:
+                    figures["page_candidates_moving_s"] = figures["page_learned_moving_s"] = []
+                else:
+                    figures.update(page_figures)
         finally:
             proc.terminate()
             try:
@@ -128,5 +142,51 @@ def main(argv: list[str] | None = None) -> int:
         load = "unknown"
     print(f"load average {load} ({os.cpu_count()} cpus); targets on a quiet machine: "
           "candidates_playing_s < 2.5, learned_playing_s < 1")
-    print(" ".join(f"{k}={statistics.median(v):.3f}" for k, v in figures.items()))
+    print(" ".join(f"{k}={statistics.median(v):.3f}" if v else f"{k}=n/a" for k, v in figures.items()))
     return 0
+
+
+def _page_runs(url: str, descriptions, n: int) -> dict[str, list[float]] | None:
+    """Show candidates and Learn through the page, per description in a fresh page; the
+    page's own first-motion figures. None (and a line saying why) without a browser."""
+    from pathlib import Path
+
+    from gaitpref.bench.browser import ARGS, CHROMIUM
+
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        print("page: skipped (playwright is not installed: scripts/install --test)", flush=True)
+        return None
+    if not Path(CHROMIUM).exists():
+        print(f"page: skipped (no Chromium at {CHROMIUM}: scripts/install --test)", flush=True)
+        return None
+    out: dict[str, list[float]] = {"page_candidates_moving_s": [], "page_learned_moving_s": []}
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS,
+                                    chromium_sandbox=False)
+        try:
+            for run, description in enumerate(descriptions):
+                page = browser.new_page(viewport={"width": 1280, "height": 900})
+                page.goto(url + "/")
+                page.wait_for_function("document.body.dataset.app === 'ready'")
+                page.fill("#description", description)
+                page.fill("#n", str(n))
+                page.click("#propose")
+                page.wait_for_selector("body[data-candidates-playing-ms]", timeout=180_000)
+                page.wait_for_selector("#cards[data-ready='1']", timeout=180_000)
+                cands = int(page.get_attribute("body", "data-candidates-playing-ms")) / 1000
+                page.focus("#cards .card >> nth=1")
+                page.keyboard.press("ArrowLeft")  # a ranking of one's own: no confirmation
+                page.click("#learn")
+                page.wait_for_selector("body[data-learned-playing-ms]", timeout=180_000)
+                learned = int(page.get_attribute("body", "data-learned-playing-ms")) / 1000
+                page.wait_for_function("!document.body.dataset.busy", timeout=180_000)
+                page.close()
+                out["page_candidates_moving_s"].append(cands)
+                out["page_learned_moving_s"].append(learned)
+                print(f"page run {run + 1} {description!r}: candidates moving {cands:.2f} s, "
+                      f"learned moving {learned:.2f} s", flush=True)
+        finally:
+            browser.close()
+    return out

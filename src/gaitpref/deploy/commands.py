@@ -60,7 +60,7 @@ INSTALL = (
     ("Copy them to the robot", "on your computer",
      [f"scp {EXPORT_DIR}/policy_*.json {ROBOT}:{WORKSPACE}/src/neural_controller/launch/",
       f"scp {EXPORT_DIR}/config.yaml {ROBOT}:gaitpref-config.yaml"],
-     f"{ROBOT} is the stock image's login; use your robot's. Then, on the robot, merge "
+     f"Use your robot's login in place of {ROBOT}. Then, on the robot, merge "
      "gaitpref-config.yaml into src/neural_controller/launch/config.yaml: the three controller "
      "types, their parameter blocks, and its joy_util_node block (it lists every controller)"),
     ("Build", "on the robot",

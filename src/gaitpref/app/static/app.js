@@ -244,13 +244,11 @@ function buildCard(c) {
     const over = ev => {
       clearDrop();
       if (ev.clientY < 48) window.scrollBy(0, -16); else if (ev.clientY > window.innerHeight - 48) window.scrollBy(0, 16);
-      const under = document.elementFromPoint(ev.clientX, ev.clientY);
-      target = under && under.closest("#cards .card");
-      if (target === li) target = null;
-      if (target) {
-        isAfter = after(ev, target.getBoundingClientRect());
-        target.classList.add(isAfter ? "drop-after" : "drop-before");
-      }
+      // over a gap between cards (or the page scrolled under the finger) the last place holds
+      const under = document.elementFromPoint(ev.clientX, ev.clientY), card = under && under.closest("#cards .card");
+      if (card === li) target = null;
+      else if (card) { target = card; isAfter = after(ev, card.getBoundingClientRect()); }
+      if (target) target.classList.add(isAfter ? "drop-after" : "drop-before");
     };
     const end = ev => {
       for (const [k, f] of [["pointermove", over], ["pointerup", end], ["pointercancel", end]]) head.removeEventListener(k, f);
