@@ -223,3 +223,26 @@ def test_database_files_are_private(server, client, tmp_path):
             assert _mode(path) == 0o600, (path, oct(_mode(path)))
     finally:
         srv.stop()
+
+
+def test_kill_before_a_new_sessions_first_round_then_restart(tmp_path):
+    """A session is stored from its first streamed line; a server killed before its
+    candidates exist makes them at its next start, so the page's link to it still works."""
+    import json
+
+    data = tmp_path / "data"
+    srv = Server(data).start()
+    try:
+        with srv.client() as c, c.stream("POST", "/api/sessions", json={"description": "a calm dog", "n": 2},
+                                         headers={"Accept": "application/x-ndjson"}) as r:
+            first = json.loads(next(r.iter_lines()))
+            assert first["event"] == "session"
+            srv.kill()  # before the candidates are stored
+        sid = first["session_id"]
+        srv = Server(data, port=srv.port).start()
+        with srv.client() as c:
+            h = c.get(f"/api/sessions/{sid}").json()
+        assert h["description"] == "a calm dog" and len(h["rounds"]) == 1
+        assert len(h["rounds"][0]["candidates"]) == 2 and h["working"] is None
+    finally:
+        srv.stop()
