@@ -38,8 +38,8 @@ def rollout_batch(omegas: Sequence[Omega], spec: RolloutSpec = RolloutSpec(),
     A robot's record ends at the step it fell (or went unstable): the env resets it there."""
     policy = policy or make_policy(spec.policy)
     deployed = np.stack([o.deployed().to_array() for o in omegas])
-    n_steps = int(round(spec.seconds / 0.02))
     env = PupperVecEnv(len(omegas), dataclasses.replace(spec.env, record=True), seed=spec.seed)
+    n_steps = int(round(spec.seconds / env.control_dt))
     n = len(omegas)
     steps: list[dict[str, np.ndarray]] = []
     length = np.full(n, n_steps)
@@ -64,7 +64,7 @@ def rollout_batch(omegas: Sequence[Omega], spec: RolloutSpec = RolloutSpec(),
     records = []
     for i, omega in enumerate(omegas):
         rec = {key: np.stack([s[key][i] for s in steps[:length[i]]]) for key in STEP_KEYS}
-        rec.update(dt=np.float64(0.02), omega=omega.to_array(), fell=np.bool_(fell[i]),
+        rec.update(dt=np.float64(env.control_dt), omega=omega.to_array(), fell=np.bool_(fell[i]),
                    unstable=np.bool_(unstable[i]))
         records.append(rec)
     return records

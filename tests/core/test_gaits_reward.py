@@ -148,11 +148,12 @@ def test_running_gait_match_is_the_contracts_measure_at_every_step():
     from gaitpref.task.gaits import RunningGaitMatch
 
     rng = np.random.default_rng(0)
-    t = np.arange(51, 501) * 0.02
-    for name, shift, rate in (("trot", 0.31, 1.0), ("pace", 0.72, 0.97), ("bound", 0.13, 1.02), ("trot", 0.5, 1.04)):
+    for (name, shift, rate), dt in zip((("trot", 0.31, 1.0), ("pace", 0.72, 0.97), ("bound", 0.13, 1.02),
+                                       ("trot", 0.5, 1.04), ("pace", 0.1, 1.0)), (0.02, 0.02, 1 / 52, 1 / 52, 1 / 52)):
+        t = np.arange(51, 501) * dt
         contacts = PATTERNS[name].contacts(PATTERNS[name].phase_at(t * rate) + shift)
         contacts = np.where(rng.random(contacts.shape) < 0.1, 1.0 - contacts, contacts)
-        running = RunningGaitMatch(2, 0.02)
+        running = RunningGaitMatch(2, dt)
         late = []
         for k in range(len(t)):
             so_far, now = running.update(np.repeat(contacts[k:k + 1], 2, axis=0), np.repeat(t[k:k + 1], 2),
@@ -163,5 +164,5 @@ def test_running_gait_match_is_the_contracts_measure_at_every_step():
             late.append(now[0, GAITS.index(name)])
         if rate != 1.0:  # off the rate: the run's best shift fits the end worse than the middle
             assert np.mean(late[-100:]) < np.mean(late[150:250]) - 0.05
-    with pytest.raises(ValueError, match="does not divide"):
-        RunningGaitMatch(1, 0.021)
+    with pytest.raises(ValueError, match="no common period"):
+        RunningGaitMatch(1, 0.0201234567)

@@ -35,7 +35,7 @@ def test_observations_actions_and_same_step_resets(tiny_config):
         obs, rew, dones, extras = env.step(z)
         np.testing.assert_allclose(obs["actor"].numpy()[:, 24:36], np.tanh(0.5), atol=1e-6)
         assert torch.isfinite(rew).all() and env.episode_length_buf.tolist() == [1] * 8
-        np.testing.assert_allclose(env.teacher_targets(), GaitController().act(env._obs, env.omega), atol=1e-12)
+        np.testing.assert_allclose(env.teacher_targets(), GaitController(control_dt=env.dt).act(env._obs, env.omega), atol=1e-12)
         for _ in range(4):
             obs, rew, dones, extras = env.step(torch.zeros(8, 12))
         # 0.1 s episodes end at step 5: reset in the same step, history and last action fresh

@@ -162,11 +162,14 @@ def _per_gait(value, gait: np.ndarray) -> np.ndarray:
 class GaitController:
     name = "controller"
 
-    def __init__(self, config: ControllerConfig = ControllerConfig(), through_action_space: bool = True):
+    def __init__(self, config: ControllerConfig = ControllerConfig(), through_action_space: bool = True,
+                 control_dt: float = robot.CONTROL_DT):
         """`through_action_space`: send the targets as the robot mapping of its gait's policy
         carries them (gaitpref.policies.action_space), so that what the controller does is what
-        a policy in that action space could do; off only to measure the raw targets."""
+        a policy in that action space could do; off only to measure the raw targets.
+        `control_dt`: the period it is called at (its integrators and joint-speed estimate)."""
         self.config = config
+        self.control_dt = float(control_dt)
         self.through_action_space = through_action_space
         self.lower, self.upper = robot.joint_limits()
         self._speed_i: np.ndarray | None = None
@@ -199,7 +202,7 @@ class GaitController:
         ramp = np.clip(t / cfg.ramp_s, 0.0, 1.0)
         v_cmd = omega[:, 0] * ramp
         pitch_cmd = omega[:, 1] * ramp
-        dt = robot.CONTROL_DT
+        dt = self.control_dt
 
         v_meas = kin.forward_velocity(quat, observation["base_lin_vel"])
         v_lat = kin.lateral_velocity(quat, observation["base_lin_vel"])

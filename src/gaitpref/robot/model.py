@@ -24,6 +24,9 @@ BASE_BODY = "base_link"
 NUM_JOINTS = len(JOINT_NAMES)
 
 CONTROL_DT = 0.02  # 50 Hz, as the robot's training
+# the robot's own policy tick: its controller manager runs at 520 Hz and the neural controller
+# repeats each action for 10 ticks (config.yaml update_rate, repeat_action; pupper-v3.md 4.1)
+ROBOT_POLICY_DT = 10 / 520
 PHYSICS_DT = 0.004
 SUBSTEPS = round(CONTROL_DT / PHYSICS_DT)
 

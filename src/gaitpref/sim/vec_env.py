@@ -1,7 +1,7 @@
 """A vectorised MuJoCo environment of many Pupper v3 robots, conditioned on omega.
 
 Physics for all robots is stepped in C by `mujoco.rollout` over a thread pool (both cores),
-5 substeps of 4 ms per 50 Hz control step. `reset(seed) -> (obs, info)` and
+5 substeps of 4 ms per 50 Hz control step (`EnvConfig.control_dt` / `substeps` set another). `reset(seed) -> (obs, info)` and
 `step(actions) -> (obs, reward, terminated, truncated, info)` as in Gymnasium's vector envs,
 with one reset behaviour, rsl-rl's: a robot whose episode ends (a fall, an unstable
 simulation, or the time limit) is reset at the end of that same step, so the returned
@@ -87,6 +87,11 @@ class EnvConfig:
     compute_reward: bool = True  # rollouts score afterwards from the record; RL needs it live
     record: bool = False  # put each step's record (before any reset) in info["record"]
     nthread: int = 0  # 0: $GAITPREF_SIM_THREADS, else 2 (one per core here)
+    # the control period and its physics steps (the MJCF's 4 ms timestep is replaced by
+    # control_dt / substeps where they differ): 50 Hz as the robot's training, or the robot's
+    # own 52 Hz policy tick (1/52 s, 5 steps of 1/260 s) for policies that count rhythm in ticks
+    control_dt: float = robot.CONTROL_DT
+    substeps: int = robot.SUBSTEPS
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
 
 
@@ -98,10 +103,15 @@ class PupperVecEnv:
     def __init__(self, num_envs: int, config: EnvConfig = EnvConfig(), seed: int = 0):
         self.num_envs = int(num_envs)
         self.config = config
-        self.control_dt = robot.CONTROL_DT
-        self.substeps = robot.SUBSTEPS
+        self.control_dt = float(config.control_dt)
+        self.substeps = int(config.substeps)
+        if not (self.control_dt > 0 and self.substeps >= 1):
+            raise ConfigError(f"control_dt must be > 0 and substeps >= 1, got {config.control_dt}, {config.substeps}")
+        self.physics_dt = self.control_dt / self.substeps
         self.max_steps = int(round(config.episode_seconds / self.control_dt))
         base_model = robot.load_model()
+        if abs(self.physics_dt - base_model.opt.timestep) > 1e-12:
+            base_model.opt.timestep = self.physics_dt
         self.model = base_model
         self._rng = np.random.default_rng(seed)
         self.models = [base_model] * self.num_envs
@@ -149,7 +159,7 @@ class PupperVecEnv:
             m.actuator_biasprm[:, 1] = -self.kp[i]
             m.actuator_biasprm[:, 2] = -self.kd[i]
             if c.max_latency_s > 0:
-                max_steps = min(int(round(c.max_latency_s / robot.PHYSICS_DT)), self.substeps)
+                max_steps = min(int(round(c.max_latency_s / self.physics_dt)), self.substeps)
                 self.latency[i] = rng.integers(0, max_steps + 1)
 
     def set_omega(self, omega: np.ndarray, env_ids: np.ndarray | None = None) -> None:
@@ -199,7 +209,7 @@ class PupperVecEnv:
         new_state = self._out_state[:, -1]
         # MuJoCo resets a diverging simulation itself (bad qacc/qvel warnings), which shows as
         # a clock that did not advance; also catch what it lets through
-        expected_time = self.state[:, 0] + self.substeps * robot.PHYSICS_DT
+        expected_time = self.state[:, 0] + self.substeps * self.physics_dt
         unstable = (~np.all(np.isfinite(new_state), axis=1)
                     | (np.abs(new_state[:, 0] - expected_time) > 1e-6)
                     | (np.nan_to_num(np.abs(new_state[:, _QVEL]), nan=np.inf).max(axis=1) > 1e3))

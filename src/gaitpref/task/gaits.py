@@ -125,8 +125,9 @@ class RunningGaitMatch:
     phase shift, `best_shift`'s rule) kept up to date step by step for a batch of robots, so
     that training rewards what the contract and the harness score.
 
-    With a fixed control step dt that divides every cycle, a step's phase (t / cycle) mod 1 is
-    one of P = cycle / dt values, b / P. Per robot, gait and phase bin we keep the steps n_b
+    With a fixed control step dt, a step's phase (t / cycle) mod 1 is one of P values b / P,
+    P the denominator of dt / cycle as a fraction (trot at 50 Hz: 1/18, P = 18; at the
+    robot's 52 Hz: 25/468, P = 468). Per robot, gait and phase bin we keep the steps n_b
     and the contact sums C_b (4 legs) since `start`; a shift s then mismatches
     sum_b [n_b |D_(b,s)| + |C_b| - 2 C_b . D_(b,s)] (contacts in {0, 1}: |c - d| = c + d - 2cd)
     with D_(b,s) the pattern's contacts at b / P + s, and the agreement at the best shift is
@@ -139,11 +140,15 @@ class RunningGaitMatch:
     def __init__(self, n: int, dt: float):
         self.bins: list[int] = []
         self._count, self._pattern, self._desired = [], [], []
+        from fractions import Fraction
+
         for name in GAITS:
             pattern = PATTERNS[name]
-            bins = int(round(pattern.cycle_s / dt))
-            if abs(bins * dt - pattern.cycle_s) > 1e-9:
-                raise ValueError(f"the control step {dt} s does not divide the {name} cycle {pattern.cycle_s} s")
+            ratio = Fraction(dt / pattern.cycle_s).limit_denominator(2000)
+            bins = ratio.denominator
+            if abs(float(ratio) - dt / pattern.cycle_s) > 1e-12:
+                raise ValueError(f"the control step {dt} s and the {name} cycle {pattern.cycle_s} s have no "
+                                 "common period of at most 2000 steps")
             self.bins.append(bins)
             phase = _snap(np.arange(bins) / bins)  # the phases phase_at gives the steps
             desired = pattern.in_stance(phase[:, None, None] + PHASE_SHIFTS[None, :, None]

@@ -12,12 +12,18 @@ from pathlib import Path
 from typing import Any
 
 from gaitpref.errors import ConfigError
+from gaitpref.robot import model as robot_model
 from gaitpref.sim.vec_env import Randomisation
 
 
 @dataclass(frozen=True)
 class EnvSettings:
     episode_seconds: float = 10.0
+    # the policy's tick: the robot's own 52 Hz (5 physics steps of 1/260 s), not the 50 Hz of
+    # the robot's training: a clock-free policy counts its rhythm in ticks, so one trained at
+    # 50 Hz ran 4 % fast on the robot's loop (pace's rate 0.952 of the pattern's at 50 Hz, 0.990 at 52)
+    control_dt: float = robot_model.ROBOT_POLICY_DT
+    substeps: int = 5
     omega_resample_s: float = 4.0  # mean time between mid-episode omega changes (0: never)
     command_rate: tuple[float, float] = (0.5, 0.3)  # m/s and rad per second a mid-episode change moves at
     grid_fraction: float = 0.5  # share of omegas drawn from the grid values, the rest uniform

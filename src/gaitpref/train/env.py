@@ -56,7 +56,7 @@ except ImportError:  # pragma: no cover
 
 GRID_STEPS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # grid values, as fractions of a gait's envelope
 PRIVILEGED_DIM = 13  # forward & lateral velocity, pitch, roll, height, contacts (4), errors (2), clock (2)
-SETTLE_STEPS = 50  # tracking statistics skip the first second of an episode
+SETTLE_S = 1.0  # tracking statistics skip the first second of an episode (as gaitpref.rollout)
 # the robot's training observation noise, uniform +- (pupper-v3.md section 6)
 NOISE = {"ang_vel": 0.1, "gravity": 0.05, "joint": 0.05, "last_action": 0.01}
 
@@ -71,7 +71,7 @@ class PupperTrainEnv(_RslVecEnv):
         weights = dataclasses.replace(RewardWeights(), gait=0.0)  # the gait term is the contract's measure, here
         env_cfg = EnvConfig(episode_seconds=e.episode_seconds, push_interval_s=e.push_interval_s,
                             push_speed=e.push_speed, randomisation=e.randomisation, reward_weights=weights,
-                            record=True)
+                            record=True, control_dt=e.control_dt, substeps=e.substeps)
         self.env = PupperVecEnv(config.num_envs, env_cfg, seed=seed)
         self.num_envs = n = config.num_envs
         self.num_actions = robot.NUM_JOINTS
@@ -90,7 +90,8 @@ class PupperTrainEnv(_RslVecEnv):
         self.frames = pupper.empty_history(n, self.history)
         self.imu_lagged = np.zeros(n, dtype=bool)
         self._prev_imu = np.zeros((n, 6))
-        self.gait_match = RunningGaitMatch(n, robot.CONTROL_DT)
+        self.dt = self.env.control_dt
+        self.gait_match = RunningGaitMatch(n, self.dt)
         self._teacher = None
         self._start_episodes(np.arange(n))
         self._push_frames()
@@ -112,10 +113,10 @@ class PupperTrainEnv(_RslVecEnv):
         interval = self.config.env.omega_resample_s
         if interval <= 0:
             return
-        ids = np.flatnonzero(self._rng.random(self.num_envs) < robot.CONTROL_DT / interval)
+        ids = np.flatnonzero(self._rng.random(self.num_envs) < self.dt / interval)
         if len(ids):
             self.command_goal[ids] = self.sample_omega(len(ids), self.gait_index()[ids])[:, :2]
-        step = np.asarray(self.config.env.command_rate) * robot.CONTROL_DT
+        step = np.asarray(self.config.env.command_rate) * self.dt
         self.omega[:, :2] += np.clip(self.command_goal - self.omega[:, :2], -step, step)
         self.env.set_omega(self.omega)
 
@@ -176,7 +177,7 @@ class PupperTrainEnv(_RslVecEnv):
         if self._teacher is None:
             from gaitpref.policies.controller import GaitController
 
-            self._teacher = GaitController()
+            self._teacher = GaitController(control_dt=self.dt)
         return self._teacher.act(self._obs, self.omega)
 
     def gait_index(self) -> np.ndarray:
@@ -197,7 +198,7 @@ class PupperTrainEnv(_RslVecEnv):
         step = info["record"]  # this step before any reset
         gait = np.argmax(self.omega[:, 2:5], axis=1)
         # the contract's figures skip the first second (gaitpref.rollout.SETTLE_S): so does its measure here
-        settled = step["time"] > SETTLE_STEPS * robot.CONTROL_DT + 1e-9
+        settled = step["time"] > SETTLE_S + 1e-9
         so_far, now = self.gait_match.update(step["contacts"], step["time"], settled)
         now = np.where(settled[:, None], now, 0.0)
         terms = dict(info["reward_terms"])
@@ -212,7 +213,7 @@ class PupperTrainEnv(_RslVecEnv):
             terms["velocity_bonus"] = e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
         total = sum(terms.values())
         done = terminated | truncated
-        self.stats.add(v, pitch, commanded, self.omega, self.env.steps, total, terminated, truncated, terms, done)
+        self.stats.add(v, pitch, commanded, self.omega, settled, total, terminated, truncated, terms, done)
 
         self._obs = obs
         self.last_u = np.asarray(u, dtype=np.float64).copy()
@@ -255,11 +256,11 @@ class EpisodeStats:
         self.falls = self.episodes = 0
         self.terms: dict[str, float] = {}
 
-    def add(self, v, pitch, gait_agreement, omega, steps, reward, terminated, truncated,
+    def add(self, v, pitch, gait_agreement, omega, settled, reward, terminated, truncated,
             terms: dict[str, np.ndarray], done: np.ndarray) -> None:
-        """One step's forward velocity, pitch and commanded-gait agreement, (num_envs,) each.
-        `steps` counts each robot's steps in its episode; 0 where the step ended it (reset)."""
-        settled = (steps >= SETTLE_STEPS) & ~done
+        """One step's forward velocity, pitch and commanded-gait agreement, (num_envs,) each;
+        `settled`: the robots past their episode's first second."""
+        settled = settled & ~done
         self.reward += float(np.sum(reward))
         for name, value in terms.items():
             self.terms[name] = self.terms.get(name, 0.0) + float(np.sum(value))
