@@ -108,7 +108,7 @@ def candidates_json(cands, reasoning="step by step: the description implies...")
                        "candidates": [{"velocity": v, "pitch": p, "gait": g} for v, p, g in cands]})
 
 
-FOUR = [(-0.25, -0.15, "trot"), (-0.5, -0.3, "bound"), (0.0, -0.15, "pace"), (-0.1, 0.0, "trot")]
+FOUR = [(-0.25, -0.15, "trot"), (-0.2, -0.15, "bound"), (0.0, -0.15, "pace"), (-0.1, 0.0, "trot")]
 
 
 class HungServer:

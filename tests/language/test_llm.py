@@ -79,6 +79,8 @@ def test_json_without_reasoning_field_takes_the_prose(chat_server, tmp_path):
      "not valid JSON"),
     (candidates_json([(0.8, 0.0, "trot"), *FOUR[1:]]), "velocity 0.8 is outside"),
     (candidates_json([(0.1, -0.45, "trot"), *FOUR[1:]]), "pitch -0.45 is outside"),
+    # a bound beyond what the bound holds (gaitpref.task.envelope): re-asked with the reason
+    (candidates_json([(0.45, 0.0, "bound"), *FOUR[1:]]), "a bound holds |velocity| <= 0.25 m/s"),
     (candidates_json(FOUR[:2]), "expected 4 candidates, got 2"),
     (candidates_json([FOUR[0], FOUR[0], *FOUR[2:]]), "repeats candidate 1"),
     (candidates_json([(0.1, 0.0, "gallop"), *FOUR[1:]]), "gait must be one of"),
@@ -221,13 +223,13 @@ def test_record_and_replay(chat_server, tmp_path, monkeypatch):
 
 def test_best_guess_revise_and_rank(chat_server, tmp_path):
     gen = make(chat_server, tmp_path)
-    chat_server.queue(Reply(candidates_json([(0.3, 0.15, "bound")])))
-    assert gen.best_guess("a joyful dog") == Omega.make(0.3, 0.15, "bound")
-    chat_server.queue(Reply(candidates_json([(0.45, 0.15, "bound")])))
-    assert gen.revise("a joyful dog", Omega.make(0.3, 0.15, "bound"), "faster") \
-        == Omega.make(0.45, 0.15, "bound")
+    chat_server.queue(Reply(candidates_json([(0.15, 0.15, "bound")])))
+    assert gen.best_guess("a joyful dog") == Omega.make(0.15, 0.15, "bound")
+    chat_server.queue(Reply(candidates_json([(0.25, 0.15, "bound")])))
+    assert gen.revise("a joyful dog", Omega.make(0.15, 0.15, "bound"), "faster") \
+        == Omega.make(0.25, 0.15, "bound")
     revise_prompt = chat_server.requests[-1]["body"]["messages"][1]["content"]
-    assert '"faster"' in revise_prompt and '"velocity": 0.3' in revise_prompt
+    assert '"faster"' in revise_prompt and '"velocity": 0.15' in revise_prompt
 
     summaries = [{"omega": Omega.make(v, 0.0, "trot").to_list(), "mean_velocity": v,
                   "mean_pitch": 0.0, "fell": False, "return": 1.0,

@@ -158,3 +158,32 @@ def test_a_robot_that_does_not_reset_sees_exactly_its_own_last_frames(tiny_confi
         assert resets >= 3 * 7
     finally:
         env.close()
+
+
+def test_a_resumed_run_logs_each_iteration_once_with_the_harness_figures(tiny_config, tmp_path):
+    """log.jsonl: a line per iteration, the robot harness's contract figures every
+    eval_interval iterations; lines written after the checkpoint a run resumes from are
+    dropped, so the resumed run's log has each iteration once."""
+    import json
+
+    cfg = tiny_config.replace(total_steps=8 * 8 * 3, save_interval=2, eval_interval=2,
+                              dagger=tiny_config.dagger.__class__(steps_per_iteration=8, buffer_size=2048,
+                                                                  batch_size=128, normalise_after_iterations=1))
+    trainer = make_trainer(cfg, tmp_path, progress=False)
+    try:
+        trainer.learn()
+    finally:
+        trainer.close()
+    lines = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert [line["iteration"] for line in lines] == [1, 2, 3]
+    assert {"contract/trot/falls", "contract/bound/worst_vel_err"} <= set(lines[1])
+    assert "contract/trot/falls" not in lines[0]
+    # resume from iteration 2's checkpoint (model_00002.pt), as after a crash past it
+    (tmp_path / "latest.pt").write_bytes((tmp_path / "model_00002.pt").read_bytes())
+    resumed = make_trainer(cfg.replace(total_steps=8 * 8 * 4), tmp_path, resume=tmp_path, progress=False)
+    try:
+        resumed.learn()
+    finally:
+        resumed.close()
+    lines = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert [line["iteration"] for line in lines] == [1, 2, 3, 4]

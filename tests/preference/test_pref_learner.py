@@ -13,6 +13,7 @@ from gaitpref.preference.posterior import (describe_gait_belief, gait_prior, gai
                                            laplace_sd, log_evidence)
 from gaitpref.preference.ranking import RankedSet, parse_ranking
 from gaitpref.preference.segments import SegmentSpec
+from gaitpref.task.envelope import gait_bounds
 from gaitpref.task.omega import GAITS, LOWER, UPPER
 from gaitpref.task.reward import reward
 
@@ -170,15 +171,17 @@ def test_fit_returns_a_deployable_result_with_gait_probabilities(small_records):
     assert d["gait"] == result.deployed.gait and set(d["uncertainty"]) == {
         "velocity", "pitch", "trot", "pace", "bound"}
     assert set(d["gait_probabilities"]) == set(GAITS) and d["gait_belief"].startswith("most likely a ")
-    # the fit is a minimum: each gait's gradient vanishes (or points out of the box); with one
-    # temperature (with several, a gait's figures are their evidence-weighted average)
+    # the fit is a minimum: each gait's gradient vanishes (or points out of its gait's envelope,
+    # gaitpref.task.envelope); with one temperature (with several, a gait's figures are their
+    # evidence-weighted average)
     single = LearnConfig(temperatures=(0.5,))
     result = learn(small_records, parse_ranking(RANKING, 4), single)
     obj, _, _ = _objective(small_records, single.segments, tau=single.temperatures[0])
     x = torch.tensor([[f.velocity, f.pitch] for f in result.gait_fits], dtype=torch.float64)
     _, grad = obj.value_and_grad(x)
-    at_lower = x <= torch.as_tensor(LOWER[:2]) + 1e-9
-    at_upper = x >= torch.as_tensor(UPPER[:2]) - 1e-9
+    lower, upper = (torch.as_tensor(b) for b in gait_bounds())
+    at_lower = x <= lower + 1e-9
+    at_upper = x >= upper - 1e-9
     free = ~(at_lower | at_upper)
     assert torch.all(grad[free].abs() < 1e-5)
     assert torch.all(grad[at_lower] >= -1e-5) and torch.all(grad[at_upper] <= 1e-5)

@@ -27,6 +27,7 @@ from gaitpref.language.base import (Candidate, ProposeMixin, Proposal, check_des
 from gaitpref.language.feedback import apply_change, parse_feedback, stated_cues
 from gaitpref.language.library import Library, Neighbour, load_library
 from gaitpref.language.summaries import P_RANGE, V_RANGE, rank_by_target
+from gaitpref.task.envelope import ENVELOPES, clip_into
 from gaitpref.task.omega import GAITS, Omega, one_hot
 
 
@@ -91,6 +92,9 @@ class Cues:
 NO_CUES = Cues()
 
 
+SPEED_SHORTFALL = 0.1  # m/s: how far short of the asked speed the majority gait may fall
+
+
 def _softmax(sims: np.ndarray, temperature: float) -> np.ndarray:
     z = (sims - sims.max()) / temperature
     w = np.exp(z)
@@ -139,8 +143,8 @@ class OfflinePrior(ProposeMixin):
 
     def _round(self, v: float, p: float, gait: str, cues: Cues = NO_CUES) -> Omega:
         d = self.settings.decimals
-        v, p = cues.apply(float(v), float(p), self.settings)
-        return Omega.clipped([round(float(v), d), round(float(p), d), *one_hot(gait)])
+        v, p = clip_into(*cues.apply(float(v), float(p), self.settings), gait)  # nothing the gait cannot hold
+        return Omega.clipped([round(v, d), round(p, d), *one_hot(gait)])
 
     def gait_votes(self, near: Sequence[Neighbour]) -> dict[str, float]:
         """Each gait's similarity-weighted share of the neighbourhood."""
@@ -152,7 +156,13 @@ class OfflinePrior(ProposeMixin):
         v = sum(wi * n.behaviour.omega.velocity for wi, n in zip(w, near))
         p = sum(wi * n.behaviour.omega.pitch for wi, n in zip(w, near))
         votes = {g: sum(wi for wi, n in zip(w, near) if n.behaviour.gait == g) for g in GAITS}
-        return self._round(v, p, max(GAITS, key=lambda g: votes[g]), cues), w
+        # the majority gait, unless its envelope falls short of the speed asked for by more
+        # than SPEED_SHORTFALL and a gait the neighbours also name holds it: "a dog running as
+        # fast as it can" (0.50 m/s from bound and trot neighbours) is a trot, not a 0.25 m/s
+        # bound; "an excited dog" (0.18 m/s, nose up 0.19) stays a bound, its pitch clipped
+        ranked = sorted(GAITS, key=lambda g: -votes[g])
+        holding = [g for g in ranked if votes[g] > 0 and abs(v) <= ENVELOPES[g].max_speed + SPEED_SHORTFALL]
+        return self._round(v, p, holding[0] if holding else ranked[0], cues), w
 
     # the interface ----------------------------------------------------------------------------
     def best_guess(self, description: str) -> Omega:

@@ -8,6 +8,7 @@ import math
 import re
 from dataclasses import dataclass
 
+from gaitpref.task.envelope import outside
 from gaitpref.task.omega import GAITS, PITCH_BOUNDS, VELOCITY_BOUNDS, Omega, one_hot
 
 
@@ -110,6 +111,9 @@ def parse_candidates(text: str | None, n: int) -> ParsedCandidates:
         if not isinstance(gait, str) or gait.strip().lower() not in GAITS:
             raise InvalidAnswer(f"{where}: gait must be one of {', '.join(GAITS)}, "
                                 f"got {json.dumps(gait)}")
+        why = outside(v, p, gait.strip().lower())
+        if why:
+            raise InvalidAnswer(f"{where}: {why}")
         omega = Omega(v, p, *one_hot(gait.strip().lower()))
         if omega in omegas:
             raise InvalidAnswer(f"{where} repeats candidate {omegas.index(omega) + 1}; "

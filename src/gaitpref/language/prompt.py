@@ -8,6 +8,7 @@ import json
 from typing import Sequence
 
 from gaitpref.language.library import Behaviour
+from gaitpref.task.envelope import ENVELOPES
 from gaitpref.task.omega import GAITS, PITCH_BOUNDS, VELOCITY_BOUNDS, Omega
 
 Message = dict[str, str]
@@ -22,6 +23,7 @@ walking policy is steered by a task vector with three parts:
 - gait: one of "trot" (diagonal legs move together: the ordinary, efficient gait), "pace" \
 (both legs on one side move together: an ambling, rolling, lazy-looking gait) or "bound" \
 (front legs together, then back legs: a bouncy, leaping, energetic gait).
+A bound holds only {ENVELOPES['bound'].describe()}: a faster or steeper behaviour needs a trot or a pace.
 You answer with reasoning and JSON only; you never write code."""
 
 CANDIDATE_FORM = ('{"reasoning": "<your step-by-step reasoning>", "candidates": '

@@ -9,6 +9,7 @@ import numpy as np
 from gaitpref.language.base import (Candidate, ProposeMixin, Proposal, check_description,
                                     check_n, text_seed)
 from gaitpref.language.summaries import parse_summaries
+from gaitpref.task.envelope import scale_into
 from gaitpref.task.omega import GAITS, PITCH_BOUNDS, VELOCITY_BOUNDS, Omega, one_hot
 
 CENTRE = Omega(0.0, 0.0, 1 / 3, 1 / 3, 1 / 3)  # the middle of the task space
@@ -22,9 +23,10 @@ class RandomGenerator(ProposeMixin):
         self.decimals = decimals
 
     def _draw(self, rng: np.random.Generator) -> Omega:
-        v = round(float(rng.uniform(*VELOCITY_BOUNDS)), self.decimals)
-        p = round(float(rng.uniform(*PITCH_BOUNDS)), self.decimals)
-        return Omega(v, p, *one_hot(GAITS[int(rng.integers(len(GAITS)))]))
+        v, p = float(rng.uniform(*VELOCITY_BOUNDS)), float(rng.uniform(*PITCH_BOUNDS))
+        gait = GAITS[int(rng.integers(len(GAITS)))]
+        v, p = scale_into(v, p, gait)  # uniform over the gait's envelope
+        return Omega(round(v, self.decimals), round(p, self.decimals), *one_hot(gait))
 
     def propose_detailed(self, description: str, n: int, seed: int = 0) -> Proposal:
         description = check_description(description)
@@ -37,7 +39,7 @@ class RandomGenerator(ProposeMixin):
             if omega not in out:
                 out.append(omega)
         return Proposal(description, self.name,
-                        tuple(Candidate(o, "uniform over the task space", "uniform") for o in out))
+                        tuple(Candidate(o, "uniform over the gait's envelope", "uniform") for o in out))
 
     def best_guess(self, description: str) -> Omega:
         """No language, no guess: the centre of the task space (trot when deployed)."""

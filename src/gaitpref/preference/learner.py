@@ -30,7 +30,8 @@ from gaitpref.preference.posterior import (describe_gait_belief, gait_prior, gai
 from gaitpref.preference.ranking import RankedSet, Ranking
 from gaitpref.preference.segments import SegmentSpec
 from gaitpref.preference.trajectories import features_from_records
-from gaitpref.task.omega import COMPONENTS, GAITS, LOWER, UPPER, Omega
+from gaitpref.task.envelope import clip_into, gait_bounds
+from gaitpref.task.omega import COMPONENTS, GAITS, Omega
 from gaitpref.task.reward import RewardFeatures, RewardWeights, reward
 
 __all__ = ["LearnConfig", "LearnResult", "fit", "fit_sets", "learn", "learn_sets",
@@ -185,7 +186,8 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
     converged = True
     for t in order:
         rows = slice(t * len(GAITS), (t + 1) * len(GAITS))
-        found = minimise(lambda z, rows=rows: objective.value_and_grad(z, rows), start, LOWER[:2], UPPER[:2],
+        # each gait's fit stays inside that gait's envelope (gaitpref.task.envelope)
+        found = minimise(lambda z, rows=rows: objective.value_and_grad(z, rows), start, *gait_bounds(),
                          config.max_iter, config.tolerance)
         x[rows] = found.x
         start = found.x.numpy()
@@ -212,8 +214,7 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
                             float(np.sqrt(var[1])), float(energies[top, g]), log_z))
     best = int(np.argmax(probs))
     best_row = int(np.argmax(joint[:, best])) * len(GAITS) + best
-    deployed = Omega.make(*np.clip([fits[best].velocity, fits[best].pitch], LOWER[:2], UPPER[:2]).tolist(),
-                          GAITS[best])
+    deployed = Omega.make(*clip_into(fits[best].velocity, fits[best].pitch, GAITS[best]), GAITS[best])
     raw = Omega.clipped([deployed.velocity, deployed.pitch, *probs])
     with torch.no_grad():
         nll = energy - objective.prior(x)  # E = nll + prior: no second pass over the data

@@ -21,7 +21,8 @@ from typing import Mapping
 
 import numpy as np
 
-from gaitpref.task.omega import GAITS, LOWER, UPPER, Omega, one_hot
+from gaitpref.task.envelope import ENVELOPES, clip_into
+from gaitpref.task.omega import GAITS, Omega, one_hot
 
 GAIT_WORDS = {"trot": "trotting", "pace": "pacing", "bound": "bounding"}
 
@@ -113,8 +114,9 @@ def next_candidates(belief: Belief, n: int, seed: int = 0,
             break
         angle = start + 2 * math.pi * (k % m) / m + (k // m) * math.pi / m
         scale = 1.0 + 0.5 * (k // m)
-        v = _reflect(centre.velocity + scale * step_v * math.cos(angle), LOWER[0], UPPER[0])
-        p = _reflect(centre.pitch + scale * step_p * math.sin(angle), LOWER[1], UPPER[1])
+        reach = ENVELOPES[centre.gait]  # the round's candidates stay where the gait can go
+        v = _reflect(centre.velocity + scale * step_v * math.cos(angle), -reach.max_speed, reach.max_speed)
+        p = _reflect(centre.pitch + scale * step_p * math.sin(angle), -reach.max_pitch, reach.max_pitch)
         omega = _omega(v, p, centre.gait, s.decimals)
         if any(omega == o for o, _ in out):
             continue
@@ -124,7 +126,8 @@ def next_candidates(belief: Belief, n: int, seed: int = 0,
 
 
 def _omega(v: float, p: float, gait: str, decimals: int) -> Omega:
-    return Omega.clipped([round(float(v), decimals), round(float(p), decimals), *one_hot(gait)])
+    v, p = clip_into(v, p, gait)  # a probe of another gait at the learned speed, as far as that gait goes
+    return Omega.clipped([round(v, decimals), round(p, decimals), *one_hot(gait)])
 
 
 def _reflect(x: float, lo: float, hi: float) -> float:

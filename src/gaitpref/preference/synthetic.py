@@ -1,6 +1,6 @@
 """Synthetic users for tests and studies: a hidden omega*, candidates near it, an oracle.
 
-`draw_target` picks omega* (velocity and pitch uniform in their bounds, a random gait);
+`draw_target` picks omega* (a random gait, velocity and pitch uniform in its envelope);
 `draw_candidates` perturbs it the way a language model's proposals scatter around an intent
 (velocity sd 0.2, pitch sd 0.12, the right gait 60 % of the time, clipped to the bounds).
 `evaluate` rolls out every candidate of every draw in one batch, ranks them with an oracle,
@@ -19,6 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
+from gaitpref.task.envelope import clip_into, scale_into
 from gaitpref.task.omega import GAITS, LOWER, UPPER, Omega
 
 VELOCITY_SD = 0.2
@@ -29,7 +30,8 @@ RIGHT_GAIT = 0.6
 def draw_target(rng: np.random.Generator) -> Omega:
     v = float(rng.uniform(LOWER[0], UPPER[0]))
     p = float(rng.uniform(LOWER[1], UPPER[1]))
-    return Omega.make(v, p, GAITS[int(rng.integers(len(GAITS)))])
+    gait = GAITS[int(rng.integers(len(GAITS)))]
+    return Omega.make(*scale_into(v, p, gait), gait)  # uniform over what that gait can do
 
 
 def draw_candidates(target: Omega, n: int, rng: np.random.Generator) -> list[Omega]:
@@ -42,7 +44,7 @@ def draw_candidates(target: Omega, n: int, rng: np.random.Generator) -> list[Ome
         else:
             others = [g for g in GAITS if g != target.gait]
             gait = others[int(rng.integers(len(others)))]
-        out.append(Omega.make(v, p, gait))
+        out.append(Omega.make(*clip_into(v, p, gait), gait))
     return out
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from gaitpref.errors import ConfigError, OmegaError
 from gaitpref.files import load_toml
+from gaitpref.task.envelope import outside
 from gaitpref.task.omega import Omega
 
 
@@ -69,6 +70,9 @@ def load_tasks(path: str | Path | None = None) -> list[StudyTask]:
             omega = Omega.from_sequence(raw)
         except OmegaError as exc:
             raise ConfigError(f"{path}: {label}: {exc}") from None
+        why = outside(omega.velocity, omega.pitch, omega.gait)
+        if why:  # no policy can show that behaviour, so no ranking could recover it
+            raise ConfigError(f"{path}: {label}'s omega is outside its gait's reachable envelope: {why}")
         unknown = set(entry) - {"name", "description", "omega"}
         if unknown:
             raise ConfigError(f"{path}: {label} has unknown keys: {', '.join(sorted(unknown))}")

@@ -53,3 +53,32 @@ assert tuple(ENVELOPES) == GAITS
 def envelope_table() -> np.ndarray:
     """(3, 2): max speed and max pitch per gait (trot, pace, bound), for vectorised code."""
     return np.array([[ENVELOPES[g].max_speed, ENVELOPES[g].max_pitch] for g in GAITS])
+
+
+def gait_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """(3, 2) lower and upper bounds of (velocity, pitch) per gait (trot, pace, bound)."""
+    reach = envelope_table()
+    return -reach, reach
+
+
+def clip_into(velocity: float, pitch: float, gait: str) -> tuple[float, float]:
+    """(velocity, pitch) clipped into `gait`'s envelope."""
+    v, p = ENVELOPES[gait].clip(velocity, pitch)
+    return float(v), float(p)
+
+
+def scale_into(velocity: float, pitch: float, gait: str) -> tuple[float, float]:
+    """A point of the whole task space mapped linearly onto `gait`'s envelope (so a uniform
+    draw over the task space becomes a uniform draw over the envelope)."""
+    reach = ENVELOPES[gait]
+    return (float(velocity) * reach.max_speed / VELOCITY_BOUNDS[1],
+            float(pitch) * reach.max_pitch / PITCH_BOUNDS[1])
+
+
+def outside(velocity: float, pitch: float, gait: str) -> str | None:
+    """Why (velocity, pitch) is outside `gait`'s envelope, or None when it is inside."""
+    reach = ENVELOPES[gait]
+    if reach.contains(velocity, pitch):
+        return None
+    return (f"a {gait} holds {reach.describe()} (gaitpref.task.envelope), "
+            f"not velocity {velocity:g} and pitch {pitch:g}")

@@ -24,6 +24,16 @@ class RunCheckpoints:
             self.save(self.out_dir / f"model_{self.iteration:05d}.pt")
             self.save(self.out_dir / "latest.pt")
 
+    def trim_log(self) -> None:
+        """Drop log lines past the checkpoint a run resumes from (written after it was saved),
+        so a resumed run's log has each iteration once."""
+        path = self.out_dir / "log.jsonl"
+        if not path.is_file():
+            return
+        kept = [line for line in path.read_text().splitlines()
+                if line.strip() and json.loads(line).get("iteration", 0) <= self.iteration]
+        path.write_text("".join(line + "\n" for line in kept))
+
     def log_iteration(self, figures: dict[str, float]) -> dict[str, float]:
         """Append this iteration's line to log.jsonl (with the harness's contract figures when
         due); returns the figures, those included."""

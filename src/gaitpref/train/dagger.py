@@ -187,6 +187,7 @@ class DaggerTrainer(RunCheckpoints):
         cfg = self.config
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+        self.trim_log()
         writer = SummaryWriter(log_dir=str(self.out_dir / "tb"), flush_secs=30)
         bar = tqdm(total=cfg.total_steps, initial=min(self.steps, cfg.total_steps), unit="step",
                    unit_scale=True, disable=not self.progress, mininterval=2.0, dynamic_ncols=True)
