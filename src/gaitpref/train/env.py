@@ -8,7 +8,10 @@ PupperVecEnv, seen as the robot sees it.
   episode, angular velocity and gravity are one step old). Action latency (0-1 control step)
   and the robot's domain randomisation are the env's (`[env.randomisation]`).
 - The critic also reads privileged state: forward and lateral velocity, pitch, roll, height,
-  foot contacts, the tracking errors and the commanded gait's clock (sin, cos).
+  foot contacts, the tracking errors, the commanded gait's clock (sin, cos) and the heading's
+  drift off its course reference (the reward's heading term): the teacher holds its heading
+  from the true heading, which no actor input shows, so under PPO that knowledge is the
+  critic's alone (an asymmetric actor-critic).
 - Actions are pre-tanh network outputs z: u = tanh(z) and the joint targets are
   clamp(default + scale u, lower, upper) as on the robot, with each gait's action space
   (gaitpref.policies.action_space; `spaces`, the ones the run's checkpoint declares).
@@ -55,7 +58,9 @@ except ImportError:  # pragma: no cover
     _RslVecEnv = object
 
 GRID_STEPS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # grid values, as fractions of a gait's envelope
-PRIVILEGED_DIM = 13  # forward & lateral velocity, pitch, roll, height, contacts (4), errors (2), clock (2)
+# forward & lateral velocity, pitch, roll, height, contacts (4), errors (2), clock (2), heading
+# off the course reference (1): what the actor cannot observe, for the critic's values
+PRIVILEGED_DIM = 14
 SETTLE_S = 1.0  # tracking statistics skip the first second of an episode (as gaitpref.rollout)
 # the robot's training observation noise, uniform +- (pupper-v3.md section 6)
 NOISE = {"ang_vel": 0.1, "gravity": 0.05, "joint": 0.05, "last_action": 0.01}
@@ -163,6 +168,7 @@ class PupperTrainEnv(_RslVecEnv):
             v, kin.lateral_velocity(obs["base_quat"], obs["base_lin_vel"]), pitch,
             kin.roll(obs["base_quat"]), obs["base_pos"][:, 2], obs["contacts"],
             v - self.omega[:, 0], pitch - self.omega[:, 1], np.sin(phase), np.cos(phase),
+            kin.wrap(kin.heading(obs["base_quat"]) - self.env.heading_ref),
         ]).astype(np.float32)
 
     def get_observations(self) -> TensorDict:
