@@ -187,3 +187,20 @@ def test_a_resumed_run_logs_each_iteration_once_with_the_harness_figures(tiny_co
         resumed.close()
     lines = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert [line["iteration"] for line in lines] == [1, 2, 3, 4]
+
+
+def test_the_training_env_clamps_targets_where_the_robots_board_does(tiny_config):
+    """Targets end at the motor board's soft limits (0.1 rad inside the joint ranges), as on
+    the robot and in the harness: a saturated action reaches them, not the ranges."""
+    from gaitpref.robot import model as robot
+
+    env = PupperTrainEnv(tiny_config)
+    try:
+        lo, hi = robot.joint_limits()
+        np.testing.assert_allclose(env.lower, lo + robot.BOARD_SOFT_MARGIN)
+        env.step_u(np.full((8, 12), 0.99))
+        applied = env.env.last_action
+        assert np.all(applied <= hi - robot.BOARD_SOFT_MARGIN + 1e-12)
+        assert np.isclose(applied, hi - robot.BOARD_SOFT_MARGIN).any()
+    finally:
+        env.close()

@@ -65,7 +65,7 @@ _QVEL = slice(20, 20 + 18)
 TORQUE_LIMIT = 3.0  # N m, effort_max (components.xacro) and the model's forcerange
 BOARD_KP_MAX = robot.BOARD_KP_MAX  # components.xacro kp_max
 BOARD_KD_MAX = robot.BOARD_KD_MAX  # components.xacro kd_max
-BOARD_SOFT_MARGIN = 0.1  # rad: components.xacro position_min/max vs the model's joint ranges
+BOARD_SOFT_MARGIN = robot.BOARD_SOFT_MARGIN  # rad: components.xacro position_min/max vs the model's joint ranges
 
 
 class HarnessError(GaitprefError):

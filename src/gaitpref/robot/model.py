@@ -39,6 +39,9 @@ LEGACY_ACTION_SCALE = 0.75
 # the motor board clamps the gains it is sent to these (pupper-v3.md section 1, components.xacro)
 BOARD_KP_MAX = 10.0
 BOARD_KD_MAX = 1.0
+# with kp > 0 the board also clamps each target to its soft limits, this far inside the
+# model's joint ranges (components.xacro position_min / position_max)
+BOARD_SOFT_MARGIN = 0.1
 
 # +1 for left legs, -1 for right legs (left joints _1 and _3 are mirrored)
 SIDE = np.array([-1.0, 1.0, -1.0, 1.0])

@@ -92,6 +92,9 @@ class EnvConfig:
     # own 52 Hz policy tick (1/52 s, 5 steps of 1/260 s) for policies that count rhythm in ticks
     control_dt: float = robot.CONTROL_DT
     substeps: int = robot.SUBSTEPS
+    # clamp the targets to the motor board's soft limits (robot.BOARD_SOFT_MARGIN inside the
+    # joint ranges), as the real robot's board does, rather than to the ranges themselves
+    board_limits: bool = False
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
 
 
@@ -128,6 +131,8 @@ class PupperVecEnv:
         self._nstate = mujoco.mj_stateSize(base_model, _STATE_SPEC)
         self._touch_adr = np.array([base_model.sensor(name).adr[0] for name in robot.TOUCH_SENSORS])
         self.lower, self.upper = robot.joint_limits(base_model)
+        if config.board_limits:
+            self.lower, self.upper = self.lower + robot.BOARD_SOFT_MARGIN, self.upper - robot.BOARD_SOFT_MARGIN
 
         n = self.num_envs
         self.state = np.zeros((n, self._nstate))

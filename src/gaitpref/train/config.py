@@ -24,6 +24,10 @@ class EnvSettings:
     # 50 Hz ran 4 % fast on the robot's loop (pace's rate 0.952 of the pattern's at 50 Hz, 0.990 at 52)
     control_dt: float = robot_model.ROBOT_POLICY_DT
     substeps: int = 5
+    # the robot's motor board clamps every target 0.1 rad inside the joint ranges, which the
+    # harness models and the gait controller's settled knee targets reach (its pace at -0.5
+    # m/s, nose up, fell 0.04 short of its speed tolerance with them): train where it runs
+    board_limits: bool = True
     omega_resample_s: float = 4.0  # mean time between mid-episode omega changes (0: never)
     command_rate: tuple[float, float] = (0.5, 0.3)  # m/s and rad per second a mid-episode change moves at
     grid_fraction: float = 0.5  # share of omegas drawn from the grid values, the rest uniform

@@ -76,7 +76,8 @@ class PupperTrainEnv(_RslVecEnv):
         weights = dataclasses.replace(RewardWeights(), gait=0.0)  # the gait term is the contract's measure, here
         env_cfg = EnvConfig(episode_seconds=e.episode_seconds, push_interval_s=e.push_interval_s,
                             push_speed=e.push_speed, randomisation=e.randomisation, reward_weights=weights,
-                            record=True, control_dt=e.control_dt, substeps=e.substeps)
+                            record=True, control_dt=e.control_dt, substeps=e.substeps,
+                            board_limits=e.board_limits)
         self.env = PupperVecEnv(config.num_envs, env_cfg, seed=seed)
         self.num_envs = n = config.num_envs
         self.num_actions = robot.NUM_JOINTS
