@@ -1,5 +1,5 @@
 """Each gait's reachable envelope (gaitpref.task.envelope) is what everything that proposes,
-learns or judges an omega keeps to."""
+learns or judges an omega keeps to (the language backends: tests/language/test_offline.py)."""
 
 import numpy as np
 import pytest
@@ -27,20 +27,6 @@ def test_the_bound_holds_less_than_the_task_space_and_the_grids_cover_each_envel
     assert all(inside(o) for o in omegas) and any(abs(o.velocity) > 0.25 for o in omegas if o.gait == "pace")
     assert clip_into(0.5, -0.3, "bound") == (0.25, -0.15) and scale_into(0.5, -0.3, "bound") == (0.25, -0.15)
     assert outside(0.2, 0.1, "bound") is None and "a bound holds" in outside(0.3, 0.0, "bound")
-
-
-def test_the_language_backends_propose_nothing_outside(tmp_path):
-    from gaitpref.language.offline import OfflinePrior
-    from gaitpref.language.random_gen import RandomGenerator
-
-    prior = OfflinePrior()
-    for text in ("a dog running as fast as it can", "a joyful puppy leaping around", "an excited dog",
-                 "a dog bounding backwards in fear", "a kangaroo", "a happy dog greeting its owner"):
-        proposal = prior.propose_detailed(text, 8, seed=1)
-        assert all(inside(c.omega) for c in proposal.candidates), text
-    assert prior.best_guess("a dog running as fast as it can").velocity >= 0.4  # a trot then, not a slow bound
-    drawn = RandomGenerator(seed=2).propose_detailed("anything", 9).candidates
-    assert all(inside(c.omega) for c in drawn)
 
 
 def test_a_study_task_outside_its_gaits_envelope_is_refused(tmp_path):

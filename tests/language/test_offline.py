@@ -246,3 +246,17 @@ def test_hedged_or_absent_directions_change_nothing(prior):
     assert prior.neighbours("a sneaky dog") == prior.library.nearest("a sneaky dog", prior.embedder)
     # feedback still reads the softer words
     assert parse_feedback("come closer").direction == 1 and parse_feedback("back away").direction == -1
+
+
+def test_the_offline_and_random_backends_propose_nothing_outside_a_gaits_envelope(prior):
+    from gaitpref.language.random_gen import RandomGenerator
+    from gaitpref.task.envelope import ENVELOPES
+
+    def inside(omega) -> bool:
+        return ENVELOPES[omega.gait].contains(omega.velocity, omega.pitch)
+
+    for text in ("a dog running as fast as it can", "a joyful puppy leaping around", "an excited dog",
+                 "a dog bounding backwards in fear", "a kangaroo", "a happy dog greeting its owner"):
+        proposal = prior.propose_detailed(text, 8, seed=1)
+        assert all(inside(c.omega) for c in proposal.candidates), text
+    assert all(inside(c.omega) for c in RandomGenerator(seed=2).propose_detailed("anything", 9).candidates)
