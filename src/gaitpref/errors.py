@@ -19,3 +19,12 @@ class RankingError(GaitprefError, ValueError):
 
 class ConfigError(GaitprefError, ValueError):
     """A configuration file or option is invalid."""
+
+
+class ClusterError(GaitprefError):
+    """Simulation work cannot run where it was sent: Ray is not installed, a cluster cannot be
+    reached or joined, or a unit's workers keep dying under it."""
+
+
+class WorkerLost(ClusterError):
+    """A worker died while it ran a unit of work: that unit's result is lost (run it again)."""

@@ -27,6 +27,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
+from functools import lru_cache
+
 import numpy as np
 
 from gaitpref.app.poses import poses_from_qpos
@@ -57,6 +59,24 @@ class Learned:
     # P(gait) from the learner where it gives one ({trot, pace, bound} -> probability); None
     # from a learner that does not
     gait_probabilities: dict[str, float] | None = None
+
+
+@lru_cache(maxsize=None)
+def process_policy(name: str):
+    """This process's one policy of that name, loaded once. A policy starts afresh at each
+    episode (observation time 0), so one serves every batch."""
+    from gaitpref.policies.base import make_policy
+
+    return make_policy(name)
+
+
+def rollout_unit(omegas: Sequence[Omega], spec) -> list[dict[str, np.ndarray]]:
+    """The app's unit of simulation work, wherever its executor runs it (gaitpref.executor):
+    a batch of omegas rolled out with one spec and seed by the process's policy. (Here, not in
+    gaitpref.rollout: a change there would start every study's rollout cache afresh.)"""
+    from gaitpref.rollout import rollout_batch
+
+    return rollout_batch(list(omegas), spec, policy=process_policy(spec.policy))
 
 
 def gait_probabilities_of(result) -> dict[str, float] | None:
@@ -137,9 +157,12 @@ class Pipeline:
     """Holds what must stay loaded (the embedder, the generators, the policy) for a server."""
 
     def __init__(self, data_dir: Path, backend: str = "offline", policy: str = "controller",
-                 seconds: float = ROLLOUT_SECONDS, render_queue=None) -> None:
+                 seconds: float = ROLLOUT_SECONDS, render_queue=None, executor=None) -> None:
         """render_queue: where background MP4 renders are queued (the app's Store); None
-        renders none in the background (they are still made on request)."""
+        renders none in the background (they are still made on request). executor: where
+        rollouts are simulated (gaitpref.executor; default this process, one at a time)."""
+        from gaitpref.executor import Here
+
         self.data_dir = Path(data_dir)
         self.rollout_dir = self.data_dir / "rollouts"
         self.rollout_dir.mkdir(parents=True, exist_ok=True)
@@ -151,9 +174,10 @@ class Pipeline:
         self.seconds = float(seconds)
         self._generators: dict[str, object] = {}
         self._gen_lock = threading.Lock()
-        self._compute = threading.Lock()  # one simulation / fit at a time: 2 cores, no thrash
+        # Rollouts run on the executor's workers, fits here under its local lock; with the
+        # default executor both are this process's one lock: one at a time, 2 cores, no thrash.
+        self.executor = executor or Here()
         self._embedder = None
-        self._policy = None
         self.videos = None if render_queue is None else VideoRenderer(self.rollout_dir, render_queue)
 
     # set-up -------------------------------------------------------------------------------
@@ -172,26 +196,20 @@ class Pipeline:
         self.generator(self.default_backend)
         if self._embedder is not None:  # loads the sentence-embedding model now, not on request 1
             self._embedder.encode(["warm up"])
-        from gaitpref.rollout import RolloutSpec, rollout_batch
+        from gaitpref.rollout import RolloutSpec
 
         from gaitpref.preference.learner import LearnConfig, learn
         from gaitpref.preference.ranking import Ranking
 
-        with self._compute:  # a tiny rollout and fit: the first real ones then run warm
-            records = rollout_batch([Omega.make(0.1, 0.0, "trot"), Omega.make(-0.1, 0.1, "pace")],
-                                    RolloutSpec(seconds=1.5, policy=self.policy_name),
-                                    policy=self._get_policy())
+        omegas = [Omega.make(0.1, 0.0, "trot"), Omega.make(-0.1, 0.1, "pace")]
+        spec = RolloutSpec(seconds=1.5, policy=self.policy_name)
+        with self.executor.local_lock:  # a tiny rollout and fit: the first real ones then run warm
+            records = rollout_unit(omegas, spec)
             learn(records, Ranking(((0,), (1,))), LearnConfig())
             poses_from_qpos(records[0]["qpos"][:5], float(records[0]["dt"]))
+        self.executor.warm_up(rollout_unit, omegas, spec)  # and each worker's first one
         if self.videos:
             self.videos.start()
-
-    def _get_policy(self):
-        if self._policy is None:
-            from gaitpref.policies.base import make_policy
-
-            self._policy = make_policy(self.policy_name)
-        return self._policy
 
     def generator(self, backend: str | None = None):
         backend = backend or self.default_backend
@@ -232,23 +250,23 @@ class Pipeline:
 
     # rollouts -----------------------------------------------------------------------------
     def busy(self) -> bool:
-        """Whether a simulation or fit is running now (a new one would wait for it)."""
-        return self._compute.locked()
+        """Whether every simulation worker is taken now (a new simulation would wait)."""
+        return self.executor.busy()
 
     def simulate(self, omegas: Sequence[Omega], seed: int = 0,
                  on_preview: Callable[[list[dict]], None] | None = None) -> list[StoredRollout]:
         """Simulate and store the rollouts of `omegas`. on_preview(poses), one playback dict
         per omega, is called as soon as their first PREVIEW_SECONDS exist (with the whole
-        rollouts' poses when they are no longer than that)."""
-        from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
+        rollouts' poses when they are no longer than that). A worker lost under it raises
+        gaitpref.errors.WorkerLost, and nothing is stored."""
+        from gaitpref.rollout import RolloutSpec, summarize
 
         spec = RolloutSpec(seconds=self.seconds, seed=seed, policy=self.policy_name)
-        with self._compute:
+        with self.executor.slot() as worker:
             if on_preview is not None and self.seconds > PREVIEW_SECONDS:
-                head = rollout_batch(list(omegas), replace(spec, seconds=PREVIEW_SECONDS),
-                                     policy=self._get_policy())
+                head = worker.run(rollout_unit, list(omegas), replace(spec, seconds=PREVIEW_SECONDS))
                 on_preview([playback(r) for r in head])
-            records = rollout_batch(list(omegas), spec, policy=self._get_policy())
+            records = worker.run(rollout_unit, list(omegas), spec)
             if on_preview is not None and self.seconds <= PREVIEW_SECONDS:
                 on_preview([playback(r) for r in records])
             stored = []
@@ -314,7 +332,7 @@ class Pipeline:
 
         records = [load_record(self.rollout_dir / d) for d in digests]
         ranking = Ranking(tuple(tuple(int(i) for i in g) for g in groups))
-        with self._compute:
+        with self.executor.local_lock:
             result = learn(records, ranking, LearnConfig(seed=seed))
         unc = {}
         for name, u in zip(COMPONENTS, result.uncertainty):

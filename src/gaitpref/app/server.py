@@ -44,7 +44,7 @@ from gaitpref.app.requests import (N_MAX, N_MIN, BehaviourRequest, DeleteRequest
 from gaitpref.app.store import NameTaken, NewCandidate, NewResult, Store, StoreConflict
 from gaitpref.app.views import (behaviour_json, candidate_fields, candidate_json, is_study,
                                 relative_json, result_fields, result_json)
-from gaitpref.errors import GaitprefError
+from gaitpref.errors import GaitprefError, WorkerLost
 from gaitpref.language.base import MAX_DESCRIPTION
 from gaitpref.task.omega import COMPONENTS, Omega
 
@@ -75,13 +75,17 @@ class ApiError(Exception):
 
 class ComputeQueue:
     """Admission to the compute path: requests that simulate or fit, which the pipeline's
-    compute lock runs one at a time. At most `limit` are admitted at once, so waiting compute
-    holds at most `limit` of the thread pool's threads (anyio's default is 40) and reads, which
-    never take the lock, always find one; health runs on the event loop itself. One more is
-    refused at once with 503 and a Retry-After of about one request's compute time."""
+    executor runs `workers` at a time (one, in this process, by default). At most `limit`
+    wait or compute on one worker (so `limit - 1 + workers` are admitted at once), so waiting
+    compute holds a bounded share of the thread pool's threads (anyio's default is 40) and
+    reads, which never wait for a worker, always find one; health runs on the event loop
+    itself. One more is refused at once with 503 and a Retry-After of about one request's
+    compute time. A worker lost under a request fails it with 503 too: nothing of it was
+    kept (a ranking it carried is taken back), so it can simply be sent again."""
 
-    def __init__(self, limit: int) -> None:
-        self.limit = limit
+    def __init__(self, limit: int, workers: int = 1) -> None:
+        self.workers = workers
+        self.limit = limit - 1 + workers
         self.admitted = 0
         self.mean_s = 5.0  # a first guess at one request's compute, replaced as they finish
         self._lock = threading.Lock()
@@ -101,7 +105,8 @@ class ComputeQueue:
 
     def _leave(self, ticket: tuple[int, float]) -> None:
         ahead, t0 = ticket
-        each = (time.monotonic() - t0) / ahead  # it waited for those ahead of it, then ran
+        # it waited for those ahead of it, `workers` at a time, then ran
+        each = (time.monotonic() - t0) / math.ceil(ahead / self.workers)
         with self._lock:
             self.admitted -= 1
             self.mean_s = 0.7 * self.mean_s + 0.3 * each
@@ -114,10 +119,17 @@ class ComputeQueue:
         finally:
             self._leave(ticket)
 
+    def _call(self, fn: Callable[..., T], *args, **kwargs) -> T:
+        try:
+            return fn(*args, **kwargs)
+        except WorkerLost as exc:
+            raise ApiError(503, f"{exc}; nothing of this request was kept, send it again",
+                           {"Retry-After": str(self.retry_after())}) from None
+
     async def run(self, fn: Callable[..., T], *args) -> T:
         """fn(*args) in the thread pool, admitted to the compute path."""
         with self.admit():
-            return await run_in_threadpool(fn, *args)
+            return await run_in_threadpool(self._call, fn, *args)
 
     async def stream(self, fn: Callable[..., dict], *args, status: int = 200) -> Response:
         """fn(*args, emit=...) in the thread pool, admitted to the compute path, answered as
@@ -132,7 +144,7 @@ class ComputeQueue:
 
         def work() -> None:
             try:
-                put(("done", fn(*args, emit=lambda event: put(("event", event)))))
+                put(("done", self._call(fn, *args, emit=lambda event: put(("event", event)))))
             except Exception as exc:  # noqa: BLE001 (sent to the client as an error event)
                 put(("error", exc))
 
@@ -224,12 +236,14 @@ def check_order(order: list[list[str]], ids: list[str]) -> list[list[int]]:
 class App:
     """The handlers' state and logic, framework-free (sync: they run in the thread pool)."""
 
-    def __init__(self, settings: Settings) -> None:
+    def __init__(self, settings: Settings, executor=None) -> None:
+        """executor: where rollouts simulate (gaitpref.executor; default this process)."""
         self.settings = settings
         self.store = Store(settings.db)
-        self.queue = ComputeQueue(settings.max_queue)
         self.pipeline = Pipeline(settings.data_dir, settings.backend, settings.policy,
-                                 settings.seconds, self.store if settings.videos else None)
+                                 settings.seconds, self.store if settings.videos else None,
+                                 executor=executor)
+        self.queue = ComputeQueue(settings.max_queue, self.pipeline.executor.slots)
         self._model_json: bytes | None = None
 
     def model_json(self) -> bytes:
@@ -565,8 +579,10 @@ def _body_problem(exc: Exception) -> str:
     return "the request body could not be read"
 
 
-def create_app(settings: Settings) -> FastAPI:
-    state = App(settings)
+def create_app(settings: Settings, executor=None) -> FastAPI:
+    """executor: where rollouts simulate (gaitpref.executor; default this process); the app
+    closes it when it stops."""
+    state = App(settings, executor)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -579,6 +595,7 @@ def create_app(settings: Settings) -> FastAPI:
             log.warning("fitted %d ranking(s) that the last stop cut off", recovered)
         yield
         state.pipeline.close()
+        state.pipeline.executor.close()
 
     app = FastAPI(title="gaitpref", docs_url=None, redoc_url=None, openapi_url=None,
                   lifespan=lifespan, max_body_size=MAX_BODY)

@@ -53,6 +53,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-free-mb", type=int, default=500,
                         help="refuse work that writes rollouts when the data directory's disk "
                              "has less free space than this (default 500 MB)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="simulate in N worker processes on this machine, N requests at once "
+                             "(default: in the server process, one at a time); with --ray alone, "
+                             "the local cluster's CPUs")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="simulate on a Ray cluster, as many requests at once as it has CPUs: "
+                             "a local one started with the server (no ADDRESS), or the running "
+                             "cluster at ADDRESS (its head's HOST:PORT, or auto; serve from one of "
+                             "its machines)")
     parser.add_argument("--log-level", default="warning")
 
 
@@ -69,6 +78,12 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-sessions must be at least 1, got {args.max_sessions}")
     if args.min_free_mb < 0:
         raise ConfigError(f"--min-free-mb must be at least 0, got {args.min_free_mb}")
+    if args.workers is not None and not 1 <= args.workers <= 32:
+        raise ConfigError(f"--workers must be in [1, 32], got {args.workers}")
+    if args.ray is not None:
+        from gaitpref.executor import check_ray_address
+
+        check_ray_address(args.ray)  # a second's check, before the database and the models
     if args.study is not None:
         if not args.study.is_file():
             raise ConfigError(f"no study file {args.study}")
@@ -110,8 +125,12 @@ def run(args: argparse.Namespace) -> int:
     import uvicorn
 
     from gaitpref.app.guard import KEEP_ALIVE, RequestGuard, deadline_protocol
+    from gaitpref.executor import make_executor
 
-    app = create_app(settings)
+    executor = make_executor(args.ray, args.workers)  # closed by the app when it stops
+    if args.ray is not None or args.workers is not None:
+        print(f"gaitpref serve: simulating on {executor.describe()}", flush=True)
+    app = create_app(settings, executor)
     if args.study is not None:
         from gaitpref.app.study import attach_study
 

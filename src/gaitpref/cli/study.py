@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -61,7 +62,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rationality", type=float, default=None,
                         help="Bradley-Terry oracle with this rationality instead of a perfect one")
     parser.add_argument("--seconds", type=float, default=10.0, help="rollout length")
-    parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    parser.add_argument("--jobs", type=int, default=None,
+                        help="parallel worker processes on this machine (default 1: this process); "
+                             "with --ray alone, the local cluster's CPUs")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run the cells as Ray tasks: on a local cluster started for the run "
+                             "(no ADDRESS), or on the running cluster at ADDRESS (its head's "
+                             "HOST:PORT, or auto; run the study on one of its machines)")
     parser.add_argument("--policy", default="controller", choices=["controller", "learned"],
                         help="policy the rollouts run (default: the gait controller)")
     parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
@@ -95,16 +102,26 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
     config = StudyConfig(methods=methods, n_values=tuple(args.n), seeds=args.seeds,
                          backend=args.backend, noise=args.noise, rationality=args.rationality,
-                         seconds=args.seconds, jobs=args.jobs, policy=args.policy, cache=args.cache,
+                         seconds=args.seconds, jobs=1 if args.jobs is None else args.jobs, policy=args.policy, cache=args.cache,
                          prior=_settings(args.prior_setting, PriorSettings, "--prior-setting"),
                          refine=_settings(args.refine_setting, RefineSettings, "--refine-setting"),
                          learn=_settings(args.learn_setting, LearnConfig, "--learn-setting"))
     from gaitpref.preference.oracle import OracleUser
 
     OracleUser(tasks[0].omega, rationality=config.rationality, mistake_rate=config.noise)  # checks both
+    from gaitpref.executor import check_ray_address, make_executor
+
+    if args.ray is not None:
+        check_ray_address(args.ray)  # a second's check before the output folder is made
     prepare_output_dir(args.out, "--out")
     start = time.perf_counter()
-    rows = run_study(tasks, config, args.out, progress=not args.no_progress)
+    with make_executor(args.ray, args.jobs) as executor:
+        if args.ray is not None:
+            print(f"study: cells run on {executor.describe()}", file=sys.stderr, flush=True)
+        rows = run_study(tasks, config, args.out, progress=not args.no_progress, executor=executor)
+        if executor.where:
+            spread = ", ".join(f"{node[:8]} {count}" for node, count in executor.where.most_common())
+            print(f"study: groups per Ray node: {spread}", file=sys.stderr, flush=True)
     elapsed = time.perf_counter() - start
     wanted = {(t.name, m, n, s) for t in tasks for m in methods for n in config.n_values for s in range(config.seeds)}
     rows = [r for r in rows if (r["task"], r["method"], int(r["n"]), int(r["seed"])) in wanted]

@@ -64,7 +64,8 @@ class GroupContext:
     refine: dict  # RefineSettings overrides
 
 
-def group_context(task: StudyTask, seed: int, config) -> GroupContext:
+def group_context(task: StudyTask, seed: int, config, cache=None) -> GroupContext:
+    """cache: the RolloutCache to use (default: one on config.cache that writes as it goes)."""
     from gaitpref.preference.learner import LearnConfig
     from gaitpref.preference.oracle import OracleUser
     from gaitpref.preference.segments import SegmentSpec
@@ -73,7 +74,7 @@ def group_context(task: StudyTask, seed: int, config) -> GroupContext:
 
     return GroupContext(
         spec=RolloutSpec(seconds=config.seconds, seed=seed, policy=config.policy),
-        cache=RolloutCache(config.cache),
+        cache=RolloutCache(config.cache) if cache is None else cache,
         oracle=OracleUser(task.omega, rationality=config.rationality, mistake_rate=config.noise),
         learn_config=LearnConfig(**{"segments": SegmentSpec(k=config.k), "seed": seed,
                                     **dict(config.learn)}),
@@ -81,13 +82,14 @@ def group_context(task: StudyTask, seed: int, config) -> GroupContext:
         refine=dict(config.refine))
 
 
-def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...], config) -> list[dict]:
+def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...], config,
+              cache=None) -> list[dict]:
     from gaitpref.language.factory import make_generator
     from gaitpref.preference.learner import learn
     from gaitpref.preference.ranking import Ranking
     from gaitpref.rollout import summarize
 
-    ctx = group_context(task, seed, config)
+    ctx = group_context(task, seed, config, cache)
     spec, cache, oracle, learn_config, language = ctx.spec, ctx.cache, ctx.oracle, ctx.learn_config, ctx.language
 
     needs_language = any(m in methods for m in ("lgpl", "lpl", "top1"))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from functools import lru_cache
 from pathlib import Path
 from typing import Sequence
@@ -52,18 +53,41 @@ def default_cache_root() -> Path:
     return cache_dir() / "study-rollouts"
 
 
-class RolloutCache:
-    """`rollout_batch` with every record kept under root (None: no cache)."""
+_KEY = re.compile(r"^[0-9a-f]{16}/[0-9a-f]{2}/[0-9a-f]{64}\.npz$")
 
-    def __init__(self, root: Path | None):
-        self.root = None if root is None else Path(root) / rollout_fingerprint()[:16]
+
+class RolloutCache:
+    """`rollout_batch` with every record kept under root (None: no cache).
+
+    store=False: records are read from root but what is simulated is kept in `fresh` (key ->
+    record, the key a path under root) rather than written, for the process that runs the
+    study to `put`: so the cache has one writer wherever a group ran (a Ray worker on another
+    machine may not even see root)."""
+
+    def __init__(self, root: Path | None, store: bool = True):
+        self.base = None if root is None else Path(root)
+        self.root = None if root is None else self.base / rollout_fingerprint()[:16]
+        self.store = store
+        self.fresh: dict[str, dict[str, np.ndarray]] = {}
         self.hits = 0
         self.misses = 0
 
-    def _path(self, omega: Omega, spec, index: int) -> Path:
+    def _key(self, omega: Omega, spec, index: int) -> str:
         values = ",".join(repr(float(v)) for v in omega.deployed().as_tuple())
-        key = hashlib.sha256(f"{spec!r}|{index}|{values}".encode()).hexdigest()
-        return self.root / key[:2] / f"{key}.npz"
+        digest = hashlib.sha256(f"{spec!r}|{index}|{values}".encode()).hexdigest()
+        return f"{self.root.name}/{digest[:2]}/{digest}.npz"
+
+    def _get(self, key: str) -> dict[str, np.ndarray] | None:
+        record = self.fresh.get(key)
+        return record if record is not None else _load(self.base / key)
+
+    def put(self, key: str, record: dict[str, np.ndarray]) -> None:
+        """Store a record another cache simulated (its `fresh`), unless it is here already."""
+        if not _KEY.match(key):
+            raise ValueError(f"not a rollout cache key: {key!r}")
+        path = self.base / key
+        if not path.exists():
+            _store(path, record)
 
     def rollout_batch(self, omegas: Sequence[Omega], spec) -> list[dict[str, np.ndarray]]:
         from gaitpref.rollout import rollout_batch
@@ -73,16 +97,19 @@ class RolloutCache:
             return []
         if self.root is None:
             return rollout_batch(omegas, spec)
-        paths = [self._path(o, spec, i) for i, o in enumerate(omegas)]
-        records = [_load(p) for p in paths]
+        keys = [self._key(o, spec, i) for i, o in enumerate(omegas)]
+        records = [self._get(k) for k in keys]
         if all(r is not None for r in records):
             self.hits += len(records)
             return [_with_omega(r, o) for r, o in zip(records, omegas)]
         # a missing robot must be simulated at its own position in the batch: run it whole
         self.misses += sum(r is None for r in records)
         fresh = rollout_batch(omegas, spec)
-        for path, record in zip(paths, fresh):
-            _store(path, record)
+        for key, record in zip(keys, fresh):
+            if self.store:
+                _store(self.base / key, record)
+            else:
+                self.fresh[key] = record
         return fresh
 
 

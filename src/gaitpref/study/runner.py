@@ -2,15 +2,18 @@
 
 The unit of work is a group (task, n, seed): its language candidates are rolled out once and
 shared by lgpl, lpl and top1, its random candidates by pl; l2r needs no ranking. Each group
-returns one row per (method) cell. Rows are appended to results.csv as they arrive, so an
-interrupted study resumes without redoing finished cells.
+returns one row per (method) cell. Groups go to an executor (gaitpref.executor: this process,
+`--jobs` processes or a Ray cluster); rows are appended to results.csv as they arrive, so an
+interrupted study resumes without redoing finished cells. A group's new rollouts come back
+with its rows and are stored here, so the rollout cache has this one writer.
 """
 
 from __future__ import annotations
 
 import csv
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -85,7 +88,12 @@ def planned_groups(tasks: list[StudyTask], config: StudyConfig, done: set) -> li
 
 
 def run_study(tasks: list[StudyTask], config: StudyConfig, out_dir: Path,
-              progress: bool = True) -> list[dict]:
+              progress: bool = True, executor=None) -> list[dict]:
+    """executor: where the groups run (gaitpref.executor); default this process, or
+    config.jobs worker processes."""
+    from gaitpref.executor import local_executor
+    from gaitpref.study.rollouts import RolloutCache
+
     out_dir.mkdir(parents=True, exist_ok=True)
     results_path = out_dir / "results.csv"
     rows = read_results(results_path)
@@ -94,17 +102,34 @@ def run_study(tasks: list[StudyTask], config: StudyConfig, out_dir: Path,
     total_cells = sum(len(g[3]) for g in groups)
     if groups:
         _rewrite(results_path, rows)  # drop a torn last line from an interrupted run
+        owned = executor is None
+        executor = local_executor(config.jobs) if owned else executor
+        cache = RolloutCache(config.cache)
         bar = _progress(total_cells, progress)
-        with results_path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=ROW_FIELDS)
-            for new_rows in _execute(groups, config):
-                for row in new_rows:
-                    writer.writerow(row)
-                    rows.append({k: str(v) for k, v in row.items()})
-                f.flush()
-                os.fsync(f.fileno())
-                bar.update(len(new_rows))
-        bar.close()
+        try:
+            with results_path.open("a", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=ROW_FIELDS)
+                units = [(task, n, seed, missing, config) for task, n, seed, missing in groups]
+                for _, (new_rows, fresh) in executor.map_unordered(run_cells, units):
+                    for key, record in fresh.items():  # before the rows: a resume finds them
+                        cache.put(key, record)
+                    for row in new_rows:
+                        writer.writerow(row)
+                        rows.append({k: str(v) for k, v in row.items()})
+                    f.flush()
+                    os.fsync(f.fileno())
+                    bar.update(len(new_rows))
+        finally:
+            bar.close()
+            if owned:
+                executor.close()
+        if executor.lost:
+            again = sorted(set(executor.rerun))
+            print(f"study: {executor.lost} worker{'s' if executor.lost > 1 else ''} died while "
+                  f"running {len(again)} group{'s' if len(again) > 1 else ''} "
+                  f"({sum(len(groups[i][3]) for i in again)} cells); "
+                  f"{'they' if len(again) > 1 else 'it'} ran again, no cell written twice",
+                  file=sys.stderr, flush=True)
     return rows
 
 
@@ -118,26 +143,6 @@ def _rewrite(path: Path, rows: list[dict]) -> None:
     tmp.replace(path)
 
 
-def _execute(groups, config: StudyConfig):
-    if config.jobs == 1:
-        for group in groups:
-            yield run_group(*group, config=config)
-        return
-    threads = max(1, (os.cpu_count() or 2) // config.jobs)
-    with ProcessPoolExecutor(max_workers=config.jobs, initializer=_init_worker,
-                             initargs=(threads,)) as pool:
-        futures = [pool.submit(run_group, *group, config=config) for group in groups]
-        for future in as_completed(futures):
-            yield future.result()
-
-
-def _init_worker(threads: int) -> None:
-    import torch
-
-    torch.set_num_threads(threads)
-    os.environ["GAITPREF_SIM_THREADS"] = str(threads)
-
-
 class _NoBar:
     def update(self, n):
         pass
@@ -146,19 +151,40 @@ class _NoBar:
         pass
 
 
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    from tqdm import tqdm
+class _Bar:
+    """tqdm's cells done / total, rate and time left, and the clock time it expects to finish."""
 
-    return tqdm(total=total, desc="study cells", unit="cell", dynamic_ncols=True)
+    def __init__(self, total: int) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, desc="study cells", unit="cell", dynamic_ncols=True)
+
+    def update(self, n: int) -> None:
+        self.bar.update(n)
+        elapsed = self.bar.format_dict["elapsed"]
+        if 0 < self.bar.n < self.bar.total and elapsed > 0:
+            left_s = (self.bar.total - self.bar.n) * elapsed / self.bar.n
+            self.bar.set_postfix_str(f"finish ~{time.strftime('%H:%M', time.localtime(time.time() + left_s))}")
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress(total: int, enabled: bool):
+    return _Bar(total) if enabled else _NoBar()
 
 
 # one group ------------------------------------------------------------------------------------
 
 
-def run_group(task: StudyTask, n: int, seed: int, methods: tuple[str, ...],
-              config: StudyConfig) -> list[dict]:
+def run_cells(task: StudyTask, n: int, seed: int, methods: tuple[str, ...],
+              config: StudyConfig) -> tuple[list[dict], dict]:
+    """The study's unit of work, wherever it runs: one group's rows and the rollouts it
+    simulated ({cache key: record}). Its cache reads what is stored and writes nothing; the
+    caller stores them."""
     from gaitpref.study import methods as study_methods
+    from gaitpref.study.rollouts import RolloutCache
 
-    return study_methods.run_group(task, n, seed, methods, config)
+    cache = RolloutCache(config.cache, store=False)
+    rows = study_methods.run_group(task, n, seed, methods, config, cache=cache)
+    return rows, cache.fresh
