@@ -21,12 +21,15 @@ held for one request, `slot.run(fn, *args)`; a worker lost under it raises Worke
 from __future__ import annotations
 
 import collections
+import ipaddress
 import multiprocessing
 import os
 import pickle
 import queue
 import socket
+import sys
 import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
@@ -48,6 +51,19 @@ def configure_worker(threads: int) -> None:
 
     torch.set_num_threads(threads)
     os.environ["GAITPREF_SIM_THREADS"] = str(threads)
+
+
+def _process_worker(threads: int, parent: int) -> None:
+    """Processes' worker set-up: its threads, and an end when its parent has gone (a server
+    killed with SIGKILL runs no shutdown; an idle worker would wait for work for ever)."""
+    configure_worker(threads)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="gaitpref-parent-watch", daemon=True).start()
 
 
 class Executor:
@@ -129,7 +145,7 @@ class Processes(Executor):
 
     def _pool(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=configure_worker, initargs=(self.threads,))
+                                   initializer=_process_worker, initargs=(self.threads, os.getpid()))
 
     def _replace(self, i: int) -> None:
         self._pools[i].shutdown(wait=False, cancel_futures=True)
@@ -187,8 +203,8 @@ class Processes(Executor):
             self._result(i, future)
 
     def close(self) -> None:
-        for pool in self._pools:
-            pool.shutdown(wait=False, cancel_futures=True)
+        for pool in self._pools:  # waits for a running unit: a unit takes seconds
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 class _Worker:
@@ -209,7 +225,12 @@ def local_executor(jobs: int) -> Executor:
 # Ray ------------------------------------------------------------------------------------------
 
 
-def _ray():
+def _ray(local: bool = False):
+    """The ray module. local: this process starts a cluster of its own, which Ray is told is
+    single-node (its flag for Windows and macOS) so that it stays on 127.0.0.1: else Ray swaps
+    127.0.0.1 for the machine's outward address (services.resolve_ip_for_localhost)."""
+    if local and "ray" not in sys.modules:
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import ray
     except ImportError:
@@ -221,7 +242,7 @@ def _ray():
 def check_ray_address(address: str | None) -> None:
     """Ray is installed and, for an address host:port, something answers there: a bad
     `--ray` fails in a second with one line, before any other work (ray.init would wait)."""
-    _ray()
+    _ray(local=address in (None, LOCAL))
     if address in (None, LOCAL, "auto") or address.startswith("ray://"):
         return
     host, sep, port = address.rpartition(":")
@@ -233,6 +254,13 @@ def check_ray_address(address: str | None) -> None:
     except OSError as exc:
         raise ClusterError(f"--ray {address}: no Ray cluster answers there "
                            f"({exc.strerror or exc})") from None
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def _lost_errors(ray) -> tuple[type, ...]:
@@ -266,20 +294,21 @@ class RayCluster(Executor):
 
     def __init__(self, address: str | None = None, cpus: int | None = None) -> None:
         super().__init__()
-        ray = self._ray = _ray()
-        check_ray_address(address)
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report sent anywhere
         local = address in (None, LOCAL)
+        check_ray_address(address)
+        ray = self._ray = _ray(local)
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report sent anywhere
         self.address = None if local else address
         kwargs: dict = dict(include_dashboard=False, log_to_driver=False, logging_level="WARNING",
                             configure_logging=True)
         if local:  # everything on loopback
             kwargs.update(num_cpus=cpus or os.cpu_count() or 1, _node_ip_address="127.0.0.1",
                           object_store_memory=LOCAL_OBJECT_STORE)
-        elif address.split(":")[0] in ("127.0.0.1", "localhost"):
-            kwargs.update(address=address, _node_ip_address="127.0.0.1")
         else:
             kwargs.update(address=address)
+            host = address.rpartition(":")[0].strip("[]")
+            if _is_loopback(host):  # a cluster on this machine's loopback: join it as its head
+                kwargs.update(_node_ip_address=host)
         try:
             ray.init(**kwargs)
         except Exception as exc:  # noqa: BLE001 (Ray raises many kinds; each is one line here)
