@@ -329,7 +329,8 @@ class RayCluster(Executor):
 
     def describe(self) -> str:
         where = "a local Ray cluster" if self.address is None else f"the Ray cluster at {self.address}"
-        return f"{where}: {self.slots} CPUs on {self.nodes} node{'s' if self.nodes != 1 else ''}"
+        return (f"{where}: {self.slots} CPU{'s' if self.slots != 1 else ''} on {self.nodes} "
+                f"node{'s' if self.nodes != 1 else ''}")
 
     def _get(self, ref) -> Any:
         """A task's result; WorkerLost if its worker died, the task's own error as it was."""
