@@ -229,8 +229,10 @@ def _ray(local: bool = False):
     """The ray module. local: this process starts a cluster of its own, which Ray is told is
     single-node (its flag for Windows and macOS) so that it stays on 127.0.0.1: else Ray swaps
     127.0.0.1 for the machine's outward address (services.resolve_ip_for_localhost)."""
-    if local and "ray" not in sys.modules:
-        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    if "ray" not in sys.modules:
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report sent anywhere
+        if local:
+            os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import ray
     except ImportError:
@@ -239,9 +241,13 @@ def _ray(local: bool = False):
     return ray
 
 
-def check_ray_address(address: str | None) -> None:
+def check_ray_address(address: str | None, workers: int | None = None) -> None:
     """Ray is installed and, for an address host:port, something answers there: a bad
-    `--ray` fails in a second with one line, before any other work (ray.init would wait)."""
+    `--ray` fails in a second with one line, before any other work (ray.init would wait).
+    workers: the number asked for (--jobs, --workers), which sizes a local cluster only."""
+    if address not in (None, LOCAL) and workers is not None:
+        raise ClusterError(f"--ray {address}: a running cluster has the CPUs it has; the number "
+                           "of workers sizes only a local one (--ray alone)")
     _ray(local=address in (None, LOCAL))
     if address in (None, LOCAL, "auto") or address.startswith("ray://"):
         return
@@ -295,15 +301,14 @@ class RayCluster(Executor):
     def __init__(self, address: str | None = None, cpus: int | None = None) -> None:
         super().__init__()
         local = address in (None, LOCAL)
-        check_ray_address(address)
+        check_ray_address(address, cpus)
         ray = self._ray = _ray(local)
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report sent anywhere
         self.address = None if local else address
         kwargs: dict = dict(include_dashboard=False, log_to_driver=False, logging_level="WARNING",
                             configure_logging=True)
-        if local:  # everything on loopback
-            kwargs.update(num_cpus=cpus or os.cpu_count() or 1, _node_ip_address="127.0.0.1",
-                          object_store_memory=LOCAL_OBJECT_STORE)
+        if local:  # a new cluster (not one `ray start` left running here), on loopback
+            kwargs.update(address="local", num_cpus=cpus or os.cpu_count() or 1,
+                          _node_ip_address="127.0.0.1", object_store_memory=LOCAL_OBJECT_STORE)
         else:
             kwargs.update(address=address)
             host = address.rpartition(":")[0].strip("[]")
@@ -404,7 +409,4 @@ def make_executor(ray: str | None = None, workers: int | None = None) -> Executo
     core if not given) or else `workers` processes on this machine (1 or None: this process)."""
     if ray is None:
         return local_executor(workers or 1)
-    if ray != LOCAL and workers is not None:
-        raise ClusterError(f"--ray {ray}: a running cluster has the CPUs it has; the number of "
-                           "workers sizes only a local one (--ray alone)")
     return RayCluster(ray, cpus=workers)

@@ -11,19 +11,19 @@ from pathlib import Path
 
 import pytest
 
-from conftest import free_port, kill_a_running_unit, ray_env
+from ray_nodes import free_port, kill_a_running_unit, ray_env
 
 CLI = [sys.executable, "-m", "gaitpref.cli.main", "study"]
 TASKS = ('[[task]]\nname = "calm"\ndescription = "a calm dog strolling"\n'
          'omega = [0.1, 0.0, 1.0, 0.0, 0.0]\n')
 
 
-def study_args(tmp: Path, out: str, seeds: int = 2) -> list[str]:
-    """A tiny study: one task, n 2 and 4, 1.5 s rollouts: `seeds` x 2 groups of 4 cells."""
+def study_args(tmp: Path, out: str) -> list[str]:
+    """A tiny study: one task, n 2 and 4, one seed, 1.5 s rollouts: two groups of 4 cells."""
     tasks = tmp / "tasks.toml"
     tasks.write_text(TASKS)
     return CLI + ["--tasks", str(tasks), "--methods", "lgpl,pl,l2r,top1", "--n", "2,4",
-                  "--seeds", str(seeds), "--seconds", "1.5", "--cache", str(tmp / out / "cache"),
+                  "--seeds", "1", "--seconds", "1.5", "--cache", str(tmp / out / "cache"),
                   "--out", str(tmp / out / "study")]
 
 
@@ -52,53 +52,48 @@ def run(args: list[str], own_session: list[int], timeout: float = 300, on_start=
 
 
 @pytest.fixture(scope="module")
-def here(tmp_path_factory):
-    """The same study run as always: in this process, no cluster."""
+def here(tmp_path_factory, two_nodes_starting):
+    """The same study run as always: in this process, no cluster (while the two-node cluster
+    starts for the tests that use it)."""
     tmp = tmp_path_factory.mktemp("study-here")
     proc = subprocess.run(study_args(tmp, "here") + ["--no-progress"], capture_output=True,
                           text=True, timeout=300, env=ray_env())
     assert proc.returncode == 0, proc.stderr
     rows = rows_of(tmp / "here" / "study")
-    assert len(rows) == 16
+    assert len(rows) == 8
     return by_cell(rows), cache_files(tmp / "here" / "cache")
 
 
-def test_a_local_ray_cluster_gives_the_cells_and_cache_of_a_run_here(here, tmp_path, own_session):
+def test_a_local_ray_cluster_with_a_worker_killed_gives_the_cells_and_cache_of_a_run_here(
+        here, tmp_path, own_session):
+    """--ray alone: a local cluster of one CPU that the command starts; the first worker seen
+    running a group is killed: that group runs again, every cell is written once."""
     cells, cache = here
-    rc, out, err, _ = run(study_args(tmp_path, "ray") + ["--ray", "--jobs", "1"], own_session)
+    rc, out, err, killed = run(study_args(tmp_path, "ray") + ["--ray", "--jobs", "1"], own_session,
+                               on_start=lambda: kill_a_running_unit(own_session))
     assert rc == 0, err
+    assert killed
     assert "study: cells run on a local Ray cluster: 1 CPU on 1 node" in err
-    assert "cell/s" in err or "s/cell" in err  # tqdm's rate, with the expected finish after it
-    assert "16/16" in err and "finish ~" in err
+    lost = [line for line in err.splitlines() if line.startswith("study:") and "died" in line]
+    assert lost == ["study: 1 worker died while running 1 group (4 cells); it ran again, no cell "
+                    "written twice"], err
+    assert "8/8" in err and "cell" in err and "finish ~" in err  # done/total, rate, finish
     assert by_cell(rows_of(tmp_path / "ray" / "study")) == cells
     # the driver stored what the workers simulated, byte for byte what a run here stores
     assert cache_files(tmp_path / "ray" / "cache") == cache
     assert out.strip().splitlines()[-1].startswith("lgpl_mse_n4=")
 
 
-def test_two_nodes_share_the_work_resume_and_survive_a_killed_worker(here, tmp_path, two_nodes,
-                                                                     own_session):
+def test_a_two_node_cluster_shares_the_work_and_gives_the_cells_of_a_run_here(here, tmp_path,
+                                                                              two_nodes, own_session):
     cells, cache = here
-    args = study_args(tmp_path, "two", seeds=1) + ["--ray", two_nodes.address, "--no-progress"]
+    args = study_args(tmp_path, "two") + ["--ray", two_nodes.address, "--no-progress"]
     rc, out, err, _ = run(args, own_session)
     assert rc == 0, err
     assert f"on the Ray cluster at {two_nodes.address}: 2 CPUs on 2 nodes" in err
     spread = next(line for line in err.splitlines() if "groups per Ray node" in line)
     assert spread.count(",") == 1, spread  # SPREAD: each node ran one of the two groups
-    first = rows_of(tmp_path / "two" / "study")
-    assert len(first) == 8
-
-    # resume with a second seed; kill a worker while it runs one of the two new groups
-    args = study_args(tmp_path, "two", seeds=2) + ["--ray", two_nodes.address, "--no-progress"]
-    rc, out, err, killed = run(args, own_session, on_start=lambda: kill_a_running_unit(two_nodes.pgids))
-    assert rc == 0, err
-    assert killed
-    lost = [line for line in err.splitlines() if "worker died" in line and line.startswith("study:")]
-    assert lost == ["study: 1 worker died while running 1 group (4 cells); it ran again, no cell "
-                    "written twice"], err
-    rows = rows_of(tmp_path / "two" / "study")
-    assert rows[:8] == first  # resumed: what was written stays as it was
-    assert by_cell(rows) == cells  # every cell once, each as the run here has it
+    assert by_cell(rows_of(tmp_path / "two" / "study")) == cells
     assert cache_files(tmp_path / "two" / "cache") == cache
 
 

@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     if args.ray is not None:
         from gaitpref.executor import check_ray_address
 
-        check_ray_address(args.ray)  # a second's check, before the database and the models
+        check_ray_address(args.ray, args.workers)  # a second's check, before the models load
     if args.study is not None:
         if not args.study.is_file():
             raise ConfigError(f"no study file {args.study}")

@@ -89,6 +89,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gaitpref.executor import check_ray_address, make_executor
+
+    if args.ray is not None:
+        check_ray_address(args.ray, args.jobs)  # a second's check, before the models load
     from gaitpref.language.offline import PriorSettings
     from gaitpref.preference.learner import LearnConfig
     from gaitpref.preference.refine import RefineSettings
@@ -102,17 +106,14 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seconds must be in [0.5, 60], got {args.seconds}")
     config = StudyConfig(methods=methods, n_values=tuple(args.n), seeds=args.seeds,
                          backend=args.backend, noise=args.noise, rationality=args.rationality,
-                         seconds=args.seconds, jobs=1 if args.jobs is None else args.jobs, policy=args.policy, cache=args.cache,
+                         seconds=args.seconds, jobs=1 if args.jobs is None else args.jobs,
+                         policy=args.policy, cache=args.cache,
                          prior=_settings(args.prior_setting, PriorSettings, "--prior-setting"),
                          refine=_settings(args.refine_setting, RefineSettings, "--refine-setting"),
                          learn=_settings(args.learn_setting, LearnConfig, "--learn-setting"))
     from gaitpref.preference.oracle import OracleUser
 
     OracleUser(tasks[0].omega, rationality=config.rationality, mistake_rate=config.noise)  # checks both
-    from gaitpref.executor import check_ray_address, make_executor
-
-    if args.ray is not None:
-        check_ray_address(args.ray)  # a second's check before the output folder is made
     prepare_output_dir(args.out, "--out")
     start = time.perf_counter()
     with make_executor(args.ray, args.jobs) as executor:
