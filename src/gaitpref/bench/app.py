@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 DESCRIPTIONS = ("a happy dog", "a nervous dog", "proud and bouncy", "a tired old dog walking home",
@@ -31,6 +32,71 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def streamed(c, path: str, body: dict) -> tuple[float, dict]:
+    """POST as the page does; (seconds to the first "preview" event, the final answer)."""
+    import json
+
+    t0 = time.perf_counter()
+    first = None
+    with c.stream("POST", path, json=body, headers={"Accept": "application/x-ndjson"}) as r:
+        if r.status_code >= 400:
+            raise RuntimeError(f"{path}: HTTP {r.status_code}: {r.read()[:200]!r}")
+        for line in r.iter_lines():
+            if not line.strip():
+                continue
+            event = json.loads(line)  # parsed, as the page parses it, before it is timed
+            if event["event"] == "preview" and first is None:
+                first = time.perf_counter() - t0
+            elif event["event"] == "error":
+                raise RuntimeError(f"{path}: {event['error']}")
+            elif event["event"] == "done":
+                return (first if first is not None else time.perf_counter() - t0), event["body"]
+    raise RuntimeError(f"{path}: the stream ended without an answer")
+
+
+@contextmanager
+def running_server(tmp: Path, seconds: float, videos: bool = True, extra: tuple[str, ...] = ()):
+    """`gaitpref serve` on a free loopback port with a fresh data directory under tmp: an
+    httpx client on it once it answers health, and its start-up time in seconds."""
+    import httpx
+
+    port = _free_port()
+    log_path = tmp / f"server-{port}.log"
+    log = open(log_path, "wb")
+    cmd = [sys.executable, "-m", "gaitpref.cli.main", "serve", "--port", str(port),
+           "--data-dir", str(tmp / f"data-{port}"), "--backend", "offline",
+           "--seconds", str(seconds), *([] if videos else ["--no-videos"]), *extra]
+    started = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=600) as c:
+            while True:
+                if proc.poll() is not None:
+                    log.flush()
+                    raise RuntimeError(f"the server did not start:\n{log_path.read_text()}")
+                try:
+                    if c.get("/api/health").status_code == 200:
+                        break
+                except httpx.HTTPError:
+                    time.sleep(0.2)
+            yield c, time.perf_counter() - started
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+
+
+def load_line() -> str:
+    try:
+        load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    except OSError:
+        load = "unknown"
+    return f"load average {load} ({os.cpu_count()} cpus)"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,56 +110,14 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.runs <= len(DESCRIPTIONS):
         parser.error(f"--runs must be in [1, {len(DESCRIPTIONS)}]")
 
-    import json
-
-    import httpx
-
-    def streamed(c, path: str, body: dict) -> tuple[float, dict]:
-        """POST as the page does; (seconds to the first "preview" event, the final answer)."""
-        t0 = time.perf_counter()
-        first = None
-        with c.stream("POST", path, json=body, headers={"Accept": "application/x-ndjson"}) as r:
-            if r.status_code >= 400:
-                raise RuntimeError(f"{path}: HTTP {r.status_code}: {r.read()[:200]!r}")
-            for line in r.iter_lines():
-                if not line.strip():
-                    continue
-                event = json.loads(line)  # parsed, as the page parses it, before it is timed
-                if event["event"] == "preview" and first is None:
-                    first = time.perf_counter() - t0
-                elif event["event"] == "error":
-                    raise RuntimeError(f"{path}: {event['error']}")
-                elif event["event"] == "done":
-                    return (first if first is not None else time.perf_counter() - t0), event["body"]
-        raise RuntimeError(f"{path}: the stream ended without an answer")
-
+    figures: dict[str, list[float]] = {"candidates_playing_s": [], "learned_playing_s": [],
+                                       "candidates_s": [], "learn_s": []}
     with tempfile.TemporaryDirectory(prefix="gaitpref-bench-app-") as tmp:
-        port = _free_port()
-        url = f"http://127.0.0.1:{port}"
-        log = open(Path(tmp) / "server.log", "wb")
-        cmd = [sys.executable, "-m", "gaitpref.cli.main", "serve", "--port", str(port),
-               "--data-dir", str(Path(tmp) / "data"), "--backend", "offline",
-               "--seconds", str(args.seconds)] + (["--no-videos"] if args.no_videos else [])
-        started = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
         try:
-            with httpx.Client(base_url=url, timeout=120) as c:
-                while True:
-                    if proc.poll() is not None:
-                        log.flush()
-                        print((Path(tmp) / "server.log").read_text(), file=sys.stderr)
-                        print("gaitpref bench app: the server did not start", file=sys.stderr)
-                        return 1
-                    try:
-                        if c.get("/api/health").status_code == 200:
-                            break
-                    except httpx.HTTPError:
-                        time.sleep(0.2)
-                print(f"server ready in {time.perf_counter() - started:.1f} s "
+            with running_server(Path(tmp), args.seconds, videos=not args.no_videos) as (c, ready_s):
+                print(f"server ready in {ready_s:.1f} s "
                       f"(n={args.n}, {args.seconds:g} s rollouts, {os.cpu_count()} cpus)", flush=True)
                 c.get("/api/model")
-                figures: dict[str, list[float]] = {"candidates_playing_s": [], "learned_playing_s": [],
-                                                   "candidates_s": [], "learn_s": []}
                 for run, description in enumerate(DESCRIPTIONS[:args.runs]):
                     t0 = time.perf_counter()
                     playing, data = streamed(c, "/api/sessions", {"description": description, "n": args.n})
@@ -115,18 +139,11 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"run {run + 1} {description!r}: candidates playing {playing:.2f} s, whole "
                           f"{t1 - t0:.2f} s; learned playing {learned_playing:.2f} s, whole "
                           f"{t3 - t2:.2f} s", flush=True)
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-            log.close()
-    try:
-        load = " ".join(f"{x:.1f}" for x in os.getloadavg())
-    except OSError:
-        load = "unknown"
-    print(f"load average {load} ({os.cpu_count()} cpus); targets on a quiet machine: "
+        except RuntimeError as exc:
+            print(exc, file=sys.stderr)
+            print("gaitpref bench app: the server did not start or failed", file=sys.stderr)
+            return 1
+    print(f"{load_line()}; targets on a quiet machine: "
           "candidates_playing_s < 2.5, learned_playing_s < 1")
     print(" ".join(f"{k}={statistics.median(v):.3f}" for k, v in figures.items()))
     return 0

@@ -7,7 +7,7 @@ import importlib
 
 from gaitpref.errors import ConfigError
 
-BENCHMARKS = ("env", "learn", "app", "train")
+BENCHMARKS = ("env", "learn", "app", "train", "scaling")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

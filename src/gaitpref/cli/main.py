@@ -23,7 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval-policy": ("gaitpref.cli.eval_policy", "evaluate a policy on the grid contract"),
     "export": ("gaitpref.cli.export", "export a policy checkpoint for the robot"),
     "deploy": ("gaitpref.cli.deploy", "print the controller and /cmd_vel, /cmd_pose messages for an omega on a Pupper v3"),
-    "bench": ("gaitpref.cli.bench", "benchmarks: env, learn, app, train"),
+    "bench": ("gaitpref.cli.bench", "benchmarks: env, learn, app, train, scaling"),
 }
 
 
