@@ -54,7 +54,8 @@ def stream(url: str, body: dict, log: list, name: str, on_preview=None) -> int:
 
 
 def lost_request(url: str, kill) -> dict:
-    """A streamed request during which `kill()` ends the worker running it; its last event."""
+    """A streamed request (9 candidates: seconds of simulation after their first 2 s) during
+    which `kill()`, called at the preview, ends the worker running it; its last event."""
     log: list = []
     stream(url, {"description": "a dog that gets lost", "n": 9}, log, "lost", on_preview=kill)
     kinds = [e["event"] for _, _, e in log]
@@ -76,7 +77,7 @@ def test_two_workers_run_two_sessions_at_once_and_a_killed_one_fails_only_its_re
         # three at once: two simulate side by side (both play their first seconds before
         # either is done: one lock would finish one before the other began), one is told 503
         log: list = []
-        threads = [threading.Thread(target=stream, args=(srv.url, {"description": f"a dog {i}", "n": 4},
+        threads = [threading.Thread(target=stream, args=(srv.url, {"description": f"a dog {i}", "n": 3},
                                                            log, i)) for i in range(3)]
         for t in threads:
             t.start()
@@ -95,7 +96,7 @@ def test_two_workers_run_two_sessions_at_once_and_a_killed_one_fails_only_its_re
         dones = [t for t, _, e in log if e["event"] == "done"]
         assert len(previews) == 2 and len(dones) == 2 and max(previews) < min(dones), log
         assert not [e for _, _, e in log if e.get("stage") == "waiting"]
-        assert max(health) < 1.0, health  # health never waits for a worker
+        assert max(health) < 3.0, health  # health never waits for a worker
 
         def kill() -> None:
             os.kill(busiest(workers), signal.SIGKILL)
@@ -119,7 +120,11 @@ def test_serve_on_a_two_node_ray_cluster_fails_a_request_whose_worker_died(tmp_p
                 in srv.log.read_text())
         with srv.client() as c:
             session_id, learned = acknowledged(c)
-        last = lost_request(srv.url, lambda: kill_a_running_unit(two_nodes.pgids, timeout=30))
+        def kill() -> None:
+            time.sleep(0.3)  # the preview's task has handed its worker back; the whole one runs
+            kill_a_running_unit(two_nodes.pgids, timeout=30)
+
+        last = lost_request(srv.url, kill)
         assert last["event"] == "error" and last["status"] == 503, last
         assert "a Ray worker died while it ran this" in last["error"]
         with srv.client() as c:

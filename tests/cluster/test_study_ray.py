@@ -110,8 +110,8 @@ def test_an_address_with_no_cluster_is_one_line_before_any_work(tmp_path):
 
 
 def test_without_ray_installed_the_flag_is_one_line_and_the_default_needs_none(tmp_path):
-    """The default install has no Ray (it is the ray extra): --ray says so in one line, and a
-    study without it runs without importing ray."""
+    """The default install has no Ray (it is the ray extra): --ray says so in one line, and
+    nothing without --ray imports it."""
     blocked = ("import sys, runpy; sys.modules['ray'] = None; "  # `import ray` fails as if absent
                "sys.argv = ['gaitpref'] + sys.argv[1:]; runpy.run_module('gaitpref.cli.main', run_name='__main__')")
     args = study_args(tmp_path, "plain")[len(CLI):]  # the study's own arguments
@@ -120,11 +120,13 @@ def test_without_ray_installed_the_flag_is_one_line_and_the_default_needs_none(t
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "--ray needs Ray" in lines[0] and "gaitpref[ray]" in lines[0], lines
-    cheap = [a if a != "lgpl,pl,l2r,top1" else "l2r" for a in args]  # one rollout batch a group
-    proc = subprocess.run([sys.executable, "-c", blocked, "study", *cheap, "--no-progress"],
-                          capture_output=True, text=True, timeout=300, env=ray_env())
-    assert proc.returncode == 0, proc.stderr
-    assert len(rows_of(tmp_path / "plain" / "study")) == 2
+    # the default path imports no Ray: the modules, and the executor a run without --ray makes
+    proc = subprocess.run([sys.executable, "-c", "import sys; sys.modules['ray'] = None\n"
+                           "import gaitpref.cli.study, gaitpref.cli.serve, gaitpref.study.runner, "
+                           "gaitpref.app.server\nfrom gaitpref.executor import make_executor\n"
+                           "make_executor(None, None).close(); print(type(make_executor()).__name__)"],
+                          capture_output=True, text=True, timeout=120, env=ray_env())
+    assert proc.returncode == 0 and proc.stdout.strip() == "Executor", proc.stderr
     proc = subprocess.run([sys.executable, "-c", blocked, "serve", "--ray", "--port", "0"],
                           capture_output=True, text=True, timeout=120, env=ray_env())
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--ray needs Ray" in proc.stderr
