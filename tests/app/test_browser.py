@@ -429,7 +429,8 @@ def test_a_page_a_person_can_trust(page, server, client):
     page.wait_for_selector("#library-error:not([hidden])")
     assert "already" in page.inner_text("#library-error")
     page.click("#behaviours form.rename button:has-text('Cancel')")
-    assert page.locator("#library-error").is_hidden()  # the clash went with its form
+    # the clash goes with its form: Cancel rebuilds the list from the server, then clears it
+    page.wait_for_selector("#library-error", state="hidden", timeout=10_000)
     page.locator("#behaviours li.item:has-text('trust one')").get_by_role("button", name="Rename").click()
     page.fill("#behaviours form.rename input", "trust won")
     page.click("#behaviours form.rename button[type=submit]")
