@@ -101,15 +101,21 @@ def test_two_workers_run_two_sessions_at_once_and_a_killed_one_fails_only_its_re
         def kill() -> None:
             os.kill(busiest(workers), signal.SIGKILL)
 
-        last = lost_request(srv.url, kill)
-        assert last["event"] == "error" and last["status"] == 503, last
-        assert "died while it ran this" in last["error"] and "send it again" in last["error"]
-        with srv.client() as c:
-            again = c.post("/api/sessions", json={"description": "a dog that gets lost", "n": 9})
-            assert again.status_code == 201, again.text
-            still_there(c, session_id, learned)
+        lost_cleanly_then_served(srv, kill, session_id, learned, "died while it ran this")
     finally:
         srv.stop()
+
+
+def lost_cleanly_then_served(srv, kill, session_id, learned, says: str) -> None:
+    """The request whose worker `kill` ends fails with a 503 that says so and asks for it again;
+    the next request succeeds, and the acknowledged session and result are still there."""
+    last = lost_request(srv.url, kill)
+    assert last["event"] == "error" and last["status"] == 503, last
+    assert says in last["error"] and "send it again" in last["error"], last["error"]
+    with srv.client() as c:
+        again = c.post("/api/sessions", json={"description": "a dog that gets lost", "n": 9})
+        assert again.status_code == 201, again.text
+        still_there(c, session_id, learned)
 
 
 def test_serve_on_a_two_node_ray_cluster_fails_a_request_whose_worker_died(tmp_path, two_nodes):
@@ -124,12 +130,6 @@ def test_serve_on_a_two_node_ray_cluster_fails_a_request_whose_worker_died(tmp_p
             time.sleep(0.3)  # the preview's task has handed its worker back; the whole one runs
             kill_a_running_unit(two_nodes.pgids, timeout=30)
 
-        last = lost_request(srv.url, kill)
-        assert last["event"] == "error" and last["status"] == 503, last
-        assert "a Ray worker died while it ran this" in last["error"]
-        with srv.client() as c:
-            again = c.post("/api/sessions", json={"description": "a dog that gets lost", "n": 9})
-            assert again.status_code == 201, again.text
-            still_there(c, session_id, learned)
+        lost_cleanly_then_served(srv, kill, session_id, learned, "a Ray worker died while it ran this")
     finally:
         srv.stop()
