@@ -71,7 +71,7 @@ def push_frame(buffer: np.ndarray, frame: np.ndarray) -> np.ndarray:
 
 def gait_one_hot(omega: np.ndarray) -> np.ndarray:
     omega = np.atleast_2d(np.asarray(omega, dtype=np.float64))
-    return np.eye(GAIT_INPUTS)[np.argmax(omega[:, 2:5], axis=1)]
+    return np.eye(GAIT_INPUTS)[gait_index(omega)]
 
 
 def network_input(history: np.ndarray, omega: np.ndarray) -> np.ndarray:

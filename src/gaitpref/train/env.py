@@ -163,7 +163,7 @@ class PupperTrainEnv(_RslVecEnv):
         obs = self._obs
         v = kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"])
         pitch = kin.pitch(obs["base_quat"])
-        gait = np.argmax(self.omega[:, 2:5], axis=1)
+        gait = self.gait_index()
         phase = 2 * np.pi * gait_phase(obs["time"], gait)
         return np.column_stack([
             v, kin.lateral_velocity(obs["base_quat"], obs["base_lin_vel"]), pitch,
@@ -188,7 +188,7 @@ class PupperTrainEnv(_RslVecEnv):
         return self._teacher.act(self._obs, self.omega)
 
     def gait_index(self) -> np.ndarray:
-        return np.argmax(self.omega[:, 2:5], axis=1)
+        return pupper.gait_index(self.omega)
 
     def targets_to_u(self, targets: np.ndarray) -> np.ndarray:
         """The robot-format action u whose mapped target is nearest `targets` (each robot's gait's action space)."""
@@ -203,7 +203,7 @@ class PupperTrainEnv(_RslVecEnv):
         e = self.config.env
         feats = info["features"]
         step = info["record"]  # this step before any reset
-        gait = np.argmax(self.omega[:, 2:5], axis=1)
+        gait = self.gait_index()
         # the contract's figures skip the first second (gaitpref.rollout.SETTLE_S): so does its measure here
         settled = step["time"] > SETTLE_S + 1e-9
         so_far, now = self.gait_match.update(step["contacts"], step["time"], settled)
