@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from gaitpref.policies.base import Policy, make_policy
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.sim.record import STEP_KEYS, save_record
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 from gaitpref.task.gaits import gait_margin, gait_match

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.task.gaits import GAITS, PATTERNS, PHASE_SHIFTS, best_shift, gait_match
 from gaitpref.task.reward import RewardFeatures, reward
 

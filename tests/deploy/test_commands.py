@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gaitpref.deploy.commands import desired_up_from_quaternion, pose_quaternion, robot_command
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.task.omega import Omega
 
 CLI = [sys.executable, "-m", "gaitpref.cli.main"]
@@ -40,7 +40,7 @@ def test_messages_for_omegas(text, gait, velocity, pitch):
 @pytest.mark.parametrize("pitch", [-0.3, -0.1, 0.15, 0.3])
 def test_pose_is_the_body_orientation_with_that_pitch_in_the_projects_convention(pitch):
     """The /cmd_pose quaternion, read as a body orientation, has gaitpref's pitch (+ = nose up,
-    gaitpref.sim.kinematics), and the controller's quatRotate(q^-1, z) is world z seen from
+    gaitpref.robot.kinematics), and the controller's quatRotate(q^-1, z) is world z seen from
     that body: minus its gravity direction."""
     q = pose_quaternion(pitch)
     wxyz = np.array([q["w"], q["x"], q["y"], q["z"]])

@@ -13,7 +13,7 @@ from gaitpref.deploy.policy_json import load_policy
 from gaitpref.policies import pupper
 from gaitpref.robot import model as robot
 from gaitpref.rollout import summarize
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.sim.record import META_KEYS, STEP_KEYS
 from gaitpref.sim.vec_env import EnvConfig
 from gaitpref.task.omega import Omega

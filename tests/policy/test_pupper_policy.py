@@ -10,7 +10,7 @@ from gaitpref.policies import pupper
 from gaitpref.policies.action_space import ACTION_SPACES
 from gaitpref.robot import model as robot
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.task.omega import Omega
 
 

@@ -55,7 +55,7 @@ from gaitpref.deploy.policy_json import (FRAME, NUM_JOINTS, ControllerParams, Po
                                          load_policy)
 from gaitpref.errors import GaitprefError
 from gaitpref.robot import model as robot
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.sim.record import STEP_KEYS
 from gaitpref.sim.vec_env import EnvConfig
 

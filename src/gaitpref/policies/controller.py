@@ -17,7 +17,7 @@ import numpy as np
 
 from gaitpref.policies import action_space, leg_ik
 from gaitpref.robot import model as robot
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.task.gaits import PATTERNS, gait_phase
 from gaitpref.task.omega import GAITS, UPPER
 

@@ -27,7 +27,7 @@ from mujoco import rollout as mj_rollout
 
 from gaitpref.errors import ConfigError
 from gaitpref.robot import model as robot
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.task.gaits import GAITS
 from gaitpref.task.reward import RewardFeatures, RewardWeights, reward_terms
 

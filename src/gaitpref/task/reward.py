@@ -15,7 +15,7 @@ joint targets, tau the joint torques, w the body rates and psi the heading:
     gait         sum_g omega_g c_g                action_rate -|a_t - a_{t-1}|^2
     torque       -|tau|^2                         body_rate   -(w_roll^2 + w_yaw^2)
     heading      -(psi - psi_ref)^2: omega asks for no turn; psi_ref follows psi with a 2 s time
-                 constant (gaitpref.sim.kinematics.follow_heading), so the term measures the
+                 constant (gaitpref.robot.kinematics.follow_heading), so the term measures the
                  drift of the last seconds and stays bounded by the drift rate
 
 Only the first three depend on omega, linearly in the gait weights and quadratically in
@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.task.gaits import gait_agreement_features
 
 

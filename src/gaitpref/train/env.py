@@ -44,7 +44,7 @@ from tensordict import TensorDict
 from gaitpref.policies import action_space, pupper
 from gaitpref.policies.action_space import ACTION_SPACES, ActionSpace
 from gaitpref.robot import model as robot
-from gaitpref.sim import kinematics as kin
+from gaitpref.robot import kinematics as kin
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 from gaitpref.task.gaits import RunningGaitMatch, gait_phase
 from gaitpref.task.envelope import envelope_table
