@@ -15,7 +15,8 @@ import torch
 
 from gaitpref.policies.base import Policy, make_policy
 from gaitpref.robot import kinematics as kin
-from gaitpref.sim.record import STEP_KEYS, save_record
+from gaitpref.sim.physics import assemble_records
+from gaitpref.sim.record import save_record
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 from gaitpref.task.gaits import gait_margin, gait_match
 from gaitpref.task.omega import Omega
@@ -61,13 +62,7 @@ def rollout_batch(omegas: Sequence[Omega], spec: RolloutSpec = RolloutSpec(),
                 break
     finally:
         env.close()
-    records = []
-    for i, omega in enumerate(omegas):
-        rec = {key: np.stack([s[key][i] for s in steps[:length[i]]]) for key in STEP_KEYS}
-        rec.update(dt=np.float64(env.control_dt), omega=omega.to_array(), fell=np.bool_(fell[i]),
-                   unstable=np.bool_(unstable[i]))
-        records.append(rec)
-    return records
+    return assemble_records(steps, np.zeros(n, dtype=np.int64), length, env.control_dt, omegas, fell, unstable)
 
 
 def summarize(record: dict[str, np.ndarray], omega: Omega | None = None) -> dict:

@@ -17,6 +17,10 @@ Each robot runs what the real one runs after `switch_controllers` activates its 
   starts as zeros with gravity z = -1 in every frame;
 - tilt e-stop: -g_z < cos(max_body_angle) sets kp 0 and kd estop_kd for good (a fall here).
 
+The physics is gaitpref.sim.physics's, the training env's own (state, standing start,
+randomisation, gains, stepping and its checks, contacts, pushes, step records, the fall
+test); what runs on it here is the robot's controller, written from its source.
+
 The robot's hardware around it, as its training or its board models it:
 - physics: 5 steps of 3.846 ms (1/260 s) per 19.23 ms (1/52 s) policy tick, the MJCF's solver
   otherwise (its 4 ms timestep would not divide the tick); the startup interpolation is applied at every
@@ -40,32 +44,20 @@ start once the fade-in is over.
 
 from __future__ import annotations
 
-import copy
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-import mujoco
 import numpy as np
-from mujoco import rollout as mj_rollout
 
 from gaitpref.deploy.commands import RobotCommand, desired_up_from_quaternion, policy_file, robot_command
 from gaitpref.deploy.policy_json import (FRAME, NUM_JOINTS, ControllerParams, PolicyJsonError, RobotPolicy,
                                          load_policy)
 from gaitpref.errors import GaitprefError
+from gaitpref.robot import frame as slots
 from gaitpref.robot import model as robot
-from gaitpref.robot import kinematics as kin
-from gaitpref.sim.record import STEP_KEYS
+from gaitpref.sim.physics import QPOS, QVEL, RobotBatch, assemble_records, first_push_times, servo_torque
 from gaitpref.sim.vec_env import EnvConfig
-
-_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_QPOS = slice(1, 1 + 19)  # FULLPHYSICS: time, qpos (19), qvel (18)
-_QVEL = slice(20, 20 + 18)
-TORQUE_LIMIT = 3.0  # N m, effort_max (components.xacro) and the model's forcerange
-BOARD_KP_MAX = robot.BOARD_KP_MAX  # components.xacro kp_max
-BOARD_KD_MAX = robot.BOARD_KD_MAX  # components.xacro kd_max
-BOARD_SOFT_MARGIN = robot.BOARD_SOFT_MARGIN  # rad: components.xacro position_min/max vs the model's joint ranges
 
 
 class HarnessError(GaitprefError):
@@ -131,21 +123,14 @@ class ControllerLoop:
         self.physics_dt = self.policy_dt / config.substeps
         self.ticks_per_step = self.params.repeat_action // config.substeps
 
-        base = robot.load_model()
-        base.opt.timestep = self.physics_dt
-        self.base_model = base
-        self.models = [copy.copy(base) for _ in range(n)]
+        self.physics = RobotBatch(n, self.physics_dt, per_robot_models=True, nthread=config.nthread)
+        self.base_model, self.models = self.physics.model, self.physics.models
         self.kp_scale = np.ones(n)
         self.kd_scale = np.ones(n)
         self._randomise()
-        nthread = config.nthread or int(os.environ.get("GAITPREF_SIM_THREADS", "2"))
-        self._datas = [mujoco.MjData(base) for _ in range(nthread)]
-        self._runner = mj_rollout.Rollout(nthread=nthread)
-        self._nstate = mujoco.mj_stateSize(base, _STATE_SPEC)
-        self._touch = np.array([base.sensor(name).adr[0] for name in robot.TOUCH_SENSORS])
-        lo, hi = robot.joint_limits(base)
-        self.soft_lower, self.soft_upper = lo + BOARD_SOFT_MARGIN, hi - BOARD_SOFT_MARGIN
-        self.state = self._initial_state()
+        self.soft_lower = self.physics.lower + robot.BOARD_SOFT_MARGIN
+        self.soft_upper = self.physics.upper - robot.BOARD_SOFT_MARGIN
+        self.physics.standing_start(range(n), self.rng, config.env.init_noise)
 
         # per-robot controller state
         self.groups: dict[int, list[int]] = {}
@@ -173,47 +158,32 @@ class ControllerLoop:
     # setup ------------------------------------------------------------------------------------
     def _randomise(self) -> None:
         """The condition's randomisation, drawn once per robot: the same quantities and ranges
-        as gaitpref.sim.vec_env's (floor and leg friction, whole-robot mass and inertia, base
-        CoM shift in x and y, the motors' kp and kd relative to what is commanded)."""
+        as gaitpref.sim.vec_env's (gaitpref.sim.physics.RobotBatch.randomise), the motors' kp
+        and kd scaling what is commanded."""
         c = self.config.env.randomisation
         if not c.active:
             return
-        base, body = self.base_model, self.base_model.body(robot.BASE_BODY).id
-        for i, m in enumerate(self.models):
-            m.geom_friction[:, 0] = base.geom_friction[:, 0] * self.rng.uniform(*c.friction_range)
-            mass = self.rng.uniform(*c.mass_range)
-            m.body_mass[:] = base.body_mass * mass
-            m.body_inertia[:] = base.body_inertia * mass
-            m.body_ipos[body, :2] = base.body_ipos[body, :2] + self.rng.uniform(-c.com_shift, c.com_shift, 2)
-            self.kp_scale[i] = self.rng.uniform(*c.kp_range)
-            self.kd_scale[i] = self.rng.uniform(*c.kd_range)
-
-    def _initial_state(self) -> np.ndarray:
-        """Standing in the default pose with the env's joint noise, feet just touching, at rest."""
-        d = mujoco.MjData(self.base_model)
-        out = np.zeros((self.n, self._nstate))
         for i in range(self.n):
-            mujoco.mj_resetData(self.base_model, d)
-            d.qpos[7:] = robot.DEFAULT_POSE + self.rng.normal(0, self.config.env.init_noise, NUM_JOINTS)
-            d.qpos[2] = robot.STAND_HEIGHT + 0.002
-            mujoco.mj_forward(self.base_model, d)
-            mujoco.mj_getState(self.base_model, d, out[i], _STATE_SPEC)
-        return out
+            self.kp_scale[i], self.kd_scale[i] = self.physics.randomise(i, self.rng, c)
 
     def _initial_buffer(self, policy: RobotPolicy) -> np.ndarray:
         obs = np.zeros(FRAME * policy.history, dtype=np.float32)
-        obs[5::FRAME] = -1.0  # kGravityZIndx in every frame (on_activate)
+        obs[slots.GRAVITY_Z::FRAME] = -1.0  # kGravityZIndx in every frame (on_activate)
         return obs
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.physics.state
 
     # state ------------------------------------------------------------------------------------
     def joint_pos(self) -> np.ndarray:
-        return self.state[:, _QPOS][:, 7:]
+        return self.physics.joint_pos()
 
     def imu(self) -> tuple[np.ndarray, np.ndarray]:
         """(orientation wxyz, body angular velocity); identity and zeros where use_imu is false
         (what a hardware description without the IMU reports)."""
-        quat = self.state[:, _QPOS][:, 3:7].copy()
-        gyro = self.state[:, _QVEL][:, 3:6].copy()  # a free joint's angular velocity is in the body frame
+        quat = self.state[:, QPOS][:, 3:7].copy()
+        gyro = self.state[:, QVEL][:, 3:6].copy()  # a free joint's angular velocity is in the body frame
         quat[~self.use_imu] = (1.0, 0.0, 0.0, 0.0)
         gyro[~self.use_imu] = 0.0
         return quat, gyro
@@ -223,14 +193,12 @@ class ControllerLoop:
         """What the motors do with the commanded gains: the board's clamp, then the (possibly
         randomised) motor's own scale."""
         if self.config.board_limits:
-            kp, kd = np.clip(kp, 0, BOARD_KP_MAX), np.clip(kd, 0, BOARD_KD_MAX)
+            kp, kd = np.clip(kp, 0, robot.BOARD_KP_MAX), np.clip(kd, 0, robot.BOARD_KD_MAX)
         kp = kp * self.kp_scale[:, None]
         kd = kd * self.kd_scale[:, None]
         self.gains = np.stack([kp, kd], axis=1)
-        for i, m in enumerate(self.models):
-            m.actuator_gainprm[:, 0] = kp[i]
-            m.actuator_biasprm[:, 1] = -kp[i]
-            m.actuator_biasprm[:, 2] = -kd[i]
+        for i in range(self.n):
+            self.physics.set_gains(i, kp[i], kd[i])
 
     def _board_targets(self, target: np.ndarray) -> np.ndarray:
         if not self.config.board_limits:
@@ -239,20 +207,9 @@ class ControllerLoop:
         return np.where(self.gains[:, 0] > 0, clipped, target)
 
     def _step(self, control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Physics for control (N, nstep, 12); returns (unstable, contacts)."""
-        nstep = control.shape[1]
-        out_state = np.zeros((self.n, nstep, self._nstate))
-        out_sensor = np.zeros((self.n, nstep, self.base_model.nsensordata))
-        self._runner.rollout(self.models, self._datas, self.state, control, nstep=nstep,
-                             state=out_state, sensordata=out_sensor)
-        new = out_state[:, -1]
-        expected = self.state[:, 0] + nstep * self.physics_dt
-        unstable = (~np.all(np.isfinite(new), axis=1) | (np.abs(new[:, 0] - expected) > 1e-6)
-                    | (np.nan_to_num(np.abs(new[:, _QVEL]), nan=np.inf).max(axis=1) > 1e3))
-        self.state = np.where(unstable[:, None], self.state, new)
-        touch = out_sensor[:, -self.config.substeps:, self._touch]
-        contacts = (np.mean(touch > self.config.env.contact_force, axis=1) >= 0.5).astype(np.float64)
-        return unstable, contacts
+        """Physics for control (N, nstep, 12); returns (unstable, contacts over the last policy tick)."""
+        unstable = self.physics.step(control)
+        return unstable, self.physics.contacts(self.config.env.contact_force, last_steps=self.config.substeps)
 
     # the controller ---------------------------------------------------------------------------
     def startup(self) -> np.ndarray:
@@ -294,14 +251,14 @@ class ControllerLoop:
         for ids in self.groups.values():
             policy = self.policies[ids[0]]
             obs = np.stack([self.obs[i] for i in ids])
-            obs[:, :24] = frame[ids]
+            obs[:, slots.MEASURED] = frame[ids]
             obs = np.clip(obs, -limit, limit)
             if np.isnan(obs).any():
                 raise HarnessError(f"observation contains NaN (robot {ids[int(np.isnan(obs).any(axis=1).argmax())]}, "
                                    f"tick {m}); the controller returns ERROR")
             u[ids] = policy.forward(obs)
             obs = np.roll(obs, FRAME, axis=1)  # std::rotate right by 36: frame 0 is the newest
-            obs[:, 24:FRAME] = np.float32(fade) * u[ids].astype(np.float32)
+            obs[:, slots.LAST_ACTION] = np.float32(fade) * u[ids].astype(np.float32)
             for j, i in enumerate(ids):
                 self.obs[i] = obs[j]
         target = np.clip(fade * u * self.scales + self.default, self.lower, self.upper)
@@ -324,38 +281,29 @@ class ControllerLoop:
         return unstable
 
     def _push(self, t_after_fade: float) -> None:
+        """Pushes from the end of the fade-in on, every `push_interval_s` on each robot's own
+        schedule (its first a random share of the interval in: `first_push_times`)."""
         env = self.config.env
         if env.push_interval_s <= 0 or t_after_fade < 0:
             return
         if np.isinf(self._next_push).all():
-            self._next_push[:] = t_after_fade + self.rng.uniform(0.5, 1.0, self.n) * env.push_interval_s
+            self._next_push[:] = first_push_times(self.rng, self.n, env.push_interval_s, start=t_after_fade)
         due = np.flatnonzero(t_after_fade >= self._next_push)
         if len(due):
-            angle = self.rng.uniform(0, 2 * np.pi, len(due))
-            self.state[due, _QVEL.start:_QVEL.start + 2] += env.push_speed * np.stack([np.cos(angle), np.sin(angle)], 1)
+            self.physics.kick(due, self.rng, env.push_speed)
             self._next_push[due] += env.push_interval_s
 
     def record_step(self, time: float) -> dict[str, np.ndarray]:
-        qpos, qvel = self.state[:, _QPOS], self.state[:, _QVEL]
-        quat, lin = qpos[:, 3:7].copy(), qvel[:, 0:3].copy()
-        q, qd = qpos[:, 7:].copy(), qvel[:, 6:].copy()
-        kp, kd = self.gains[:, 0], self.gains[:, 1]
-        return {
-            "time": np.full(self.n, time), "qpos": qpos.copy(), "base_pos": qpos[:, 0:3].copy(),
-            "base_quat": quat, "base_lin_vel": lin, "base_ang_vel": qvel[:, 3:6].copy(),
-            "forward_velocity": kin.forward_velocity(quat, lin), "pitch": kin.pitch(quat),
-            "contacts": self.contacts.copy(), "joint_pos": q, "joint_vel": qd,
-            "action": self.applied.copy(),
-            "torque": np.clip(kp * (self.applied - q) - kd * qd, -TORQUE_LIMIT, TORQUE_LIMIT),
-        }
+        body = self.physics.observe()
+        torque = servo_torque(self.gains[:, 0], self.gains[:, 1], self.applied, body["joint_pos"], body["joint_vel"])
+        return self.physics.record(body, np.full(self.n, time), self.contacts.copy(), self.applied.copy(), torque)
 
     def fallen(self) -> np.ndarray:
-        quat = self.state[:, _QPOS][:, 3:7]
         env = self.config.env
-        return (self.state[:, _QPOS][:, 2] < env.fall_height) | (kin.up_axis_z(quat) < env.fall_up_z) | self.estop
+        return self.physics.fallen(env.fall_height, env.fall_up_z) | self.estop
 
     def close(self) -> None:
-        self._runner.close()
+        self.physics.close()
 
 
 def run(policies: Sequence[RobotPolicy], commands: Sequence[RobotCommand], seconds: float,
@@ -386,15 +334,9 @@ def run(policies: Sequence[RobotPolicy], commands: Sequence[RobotCommand], secon
             alive &= ~(now_fell | unstable)
     finally:
         loop.close()
-    records = []
-    for i, command in enumerate(commands):
-        start = n_fade if length[i] > n_fade else 0
-        rec = {key: np.stack([s[key][i] for s in steps[start:length[i]]]) if length[i] > start
-               else np.zeros((0,) + steps[0][key].shape[1:] if steps else (0,)) for key in STEP_KEYS}
-        rec.update(dt=np.float64(loop.policy_dt), omega=command.omega.to_array(), fell=np.bool_(fell[i]),
-                   unstable=np.bool_(ended_unstable[i]), estop=np.bool_(loop.estop[i]))
-        records.append(rec)
-    return records
+    start = np.where(length > n_fade, n_fade, 0)
+    return assemble_records(steps, start, length, loop.policy_dt, [c.omega for c in commands], fell,
+                            ended_unstable, estop=loop.estop)
 
 
 def load_policies(path: Path | str, gaits: Sequence[str], params: ControllerParams = ControllerParams()

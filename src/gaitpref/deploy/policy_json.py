@@ -36,10 +36,8 @@ from typing import Any
 import numpy as np
 
 from gaitpref.errors import ConfigError
-from gaitpref.robot.model import DEFAULT_POSE, JOINT_NAMES
-
-FRAME = 36  # kSingleObservationSize in neural_controller.hpp
-NUM_JOINTS = 12  # kActionSize
+from gaitpref.robot.frame import FRAME  # kSingleObservationSize in neural_controller.hpp
+from gaitpref.robot.model import DEFAULT_POSE, JOINT_NAMES, NUM_JOINTS  # NUM_JOINTS: kActionSize
 ACTIVATIONS = ("tanh", "relu", "sigmoid", "softmax", "elu")  # RTNeural's createActivation
 DENSE_TYPES = ("dense", "time-distributed-dense")
 OTHER_RTNEURAL_TYPES = ("conv1d", "conv2d", "gru", "lstm", "prelu", "batchnorm", "batchnorm2d")

@@ -32,9 +32,10 @@ from torch import nn
 from gaitpref.errors import ConfigError
 from gaitpref.policies import action_space
 from gaitpref.policies.action_space import ACTION_SPACES, ActionSpace
+from gaitpref.robot import frame as slots
 from gaitpref.robot import model as robot
+from gaitpref.robot.frame import FRAME
 
-FRAME = 36
 GAIT_INPUTS = 3
 DEFAULT_HISTORY = 4  # the robot's published policy uses 4 frames
 
@@ -60,7 +61,7 @@ def robot_frames(observation: dict[str, np.ndarray], omega: np.ndarray, last_u: 
 def empty_history(n: int, history: int) -> np.ndarray:
     """The robot's initial buffer (N, H, 36): zeros but gravity z = -1 in every frame."""
     out = np.zeros((n, history, FRAME))
-    out[:, :, 5] = -1.0
+    out[:, :, slots.GRAVITY_Z] = -1.0
     return out
 
 

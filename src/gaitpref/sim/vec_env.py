@@ -16,27 +16,21 @@ scaled term by name.
 
 from __future__ import annotations
 
-import copy
-import os
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 import torch
-from mujoco import rollout as mj_rollout
 
 from gaitpref.errors import ConfigError
 from gaitpref.robot import model as robot
 from gaitpref.robot import kinematics as kin
+from gaitpref.sim.physics import QPOS, QVEL, RobotBatch, fallen, first_push_times, servo_torque
 from gaitpref.task.gaits import GAITS
 from gaitpref.task.reward import RewardFeatures, RewardWeights, reward_terms
 
 OBS_KEYS = ("time", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "gravity",
             "joint_pos", "joint_vel", "last_action", "contacts")
 
-_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_QPOS = slice(1, 1 + 19)  # FULLPHYSICS layout: time, qpos (19), qvel (18)
-_QVEL = slice(20, 20 + 18)
 _OWN_CLOCK = {g: 0.0 for g in GAITS}  # the gait patterns' phase is the env's clock: shift 0
 
 
@@ -104,7 +98,7 @@ class PupperVecEnv:
     metadata = {"autoreset_mode": "same_step"}
 
     def __init__(self, num_envs: int, config: EnvConfig = EnvConfig(), seed: int = 0):
-        self.num_envs = int(num_envs)
+        self.num_envs = n = int(num_envs)
         self.config = config
         self.control_dt = float(config.control_dt)
         self.substeps = int(config.substeps)
@@ -112,30 +106,17 @@ class PupperVecEnv:
             raise ConfigError(f"control_dt must be > 0 and substeps >= 1, got {config.control_dt}, {config.substeps}")
         self.physics_dt = self.control_dt / self.substeps
         self.max_steps = int(round(config.episode_seconds / self.control_dt))
-        base_model = robot.load_model()
-        if abs(self.physics_dt - base_model.opt.timestep) > 1e-12:
-            base_model.opt.timestep = self.physics_dt
-        self.model = base_model
         self._rng = np.random.default_rng(seed)
-        self.models = [base_model] * self.num_envs
         self.randomised = config.randomisation.active
-        if self.randomised:  # one model per robot, its parameters redrawn at each of its resets
-            self.models = [copy.copy(base_model) for _ in range(self.num_envs)]
-        self.kp = np.full((self.num_envs, 1), robot.KP)
-        self.kd = np.full((self.num_envs, 1), robot.KD)
-        self.latency = np.zeros(self.num_envs, dtype=np.int64)  # physics steps
-        nthread = config.nthread or int(os.environ.get("GAITPREF_SIM_THREADS", "2"))
-        self._datas = [mujoco.MjData(base_model) for _ in range(nthread)]
-        self._runner = mj_rollout.Rollout(nthread=nthread)
-        self._scratch = mujoco.MjData(base_model)
-        self._nstate = mujoco.mj_stateSize(base_model, _STATE_SPEC)
-        self._touch_adr = np.array([base_model.sensor(name).adr[0] for name in robot.TOUCH_SENSORS])
-        self.lower, self.upper = robot.joint_limits(base_model)
+        # one model per robot when randomised: its parameters are redrawn at each of its resets
+        self.physics = RobotBatch(n, self.physics_dt, per_robot_models=self.randomised, nthread=config.nthread)
+        self.model, self.models = self.physics.model, self.physics.models
+        self.kp = np.full((n, 1), robot.KP)
+        self.kd = np.full((n, 1), robot.KD)
+        self.latency = np.zeros(n, dtype=np.int64)  # physics steps
+        self.lower, self.upper = self.physics.lower, self.physics.upper
         if config.board_limits:
             self.lower, self.upper = self.lower + robot.BOARD_SOFT_MARGIN, self.upper - robot.BOARD_SOFT_MARGIN
-
-        n = self.num_envs
-        self.state = np.zeros((n, self._nstate))
         self.omega = np.tile(np.array([0.0, 0.0, 1.0, 0.0, 0.0]), (n, 1))
         self.steps = np.zeros(n, dtype=np.int64)
         self.last_action = np.tile(robot.DEFAULT_POSE, (n, 1))
@@ -143,29 +124,23 @@ class PupperVecEnv:
         self.torque = np.zeros((n, 12))
         self.heading_ref = np.zeros(n)  # the course reference (kinematics.follow_heading)
         self._next_push = np.full(n, np.inf)
-        self._out_state = np.zeros((n, self.substeps, self._nstate))
-        self._out_sensor = np.zeros((n, self.substeps, base_model.nsensordata))
+
+    @property
+    def state(self) -> np.ndarray:
+        """(num_envs, nstate) MuJoCo FULLPHYSICS states (gaitpref.sim.physics.QPOS, QVEL)."""
+        return self.physics.state
 
     # configuration ----------------------------------------------------------------------------
     def _randomise(self, ids: np.ndarray) -> None:
-        base, c, rng = self.model, self.config.randomisation, self._rng
-        base_body = base.body(robot.BASE_BODY).id
+        c = self.config.randomisation
         for i in ids:
-            m = self.models[i]
-            m.geom_friction[:, 0] = base.geom_friction[:, 0] * rng.uniform(*c.friction_range)
-            mass = rng.uniform(*c.mass_range)
-            m.body_mass[:] = base.body_mass * mass
-            m.body_inertia[:] = base.body_inertia * mass
-            m.body_ipos[base_body] = base.body_ipos[base_body]
-            m.body_ipos[base_body, :2] += rng.uniform(-c.com_shift, c.com_shift, 2)
-            self.kp[i] = robot.KP * rng.uniform(*c.kp_range)
-            self.kd[i] = robot.KD * rng.uniform(*c.kd_range)
-            m.actuator_gainprm[:, 0] = self.kp[i]
-            m.actuator_biasprm[:, 1] = -self.kp[i]
-            m.actuator_biasprm[:, 2] = -self.kd[i]
+            kp_scale, kd_scale = self.physics.randomise(i, self._rng, c)
+            self.kp[i] = robot.KP * kp_scale
+            self.kd[i] = robot.KD * kd_scale
+            self.physics.set_gains(i, self.kp[i], self.kd[i])
             if c.max_latency_s > 0:
                 max_steps = min(int(round(c.max_latency_s / self.physics_dt)), self.substeps)
-                self.latency[i] = rng.integers(0, max_steps + 1)
+                self.latency[i] = self._rng.integers(0, max_steps + 1)
 
     def set_omega(self, omega: np.ndarray, env_ids: np.ndarray | None = None) -> None:
         omega = np.asarray(omega, dtype=np.float64)
@@ -184,46 +159,28 @@ class PupperVecEnv:
         return self.observe(), {}
 
     def reset_envs(self, ids: np.ndarray) -> None:
-        """Start new episodes for robots `ids`: standing in the default pose (plus joint
-        noise), feet just touching, at rest."""
+        """Start new episodes for robots `ids`: their randomisation redrawn, standing in the
+        default pose (plus joint noise), feet just touching, at rest."""
         if self.randomised:
             self._randomise(ids)
-        d = self._scratch
-        for i in ids:
-            mujoco.mj_resetData(self.model, d)
-            d.qpos[7:] = robot.DEFAULT_POSE + self._rng.normal(0, self.config.init_noise, 12)
-            d.qpos[2] = robot.STAND_HEIGHT + 0.002
-            mujoco.mj_forward(self.model, d)
-            mujoco.mj_getState(self.model, d, self.state[i], _STATE_SPEC)
+        self.physics.standing_start(ids, self._rng, self.config.init_noise)
         self.steps[ids] = 0
         self.last_action[ids] = robot.DEFAULT_POSE
         self.contacts[ids] = 1.0
         self.torque[ids] = 0.0
-        self.heading_ref[ids] = kin.heading(self.state[ids, _QPOS][:, 3:7])
+        self.heading_ref[ids] = kin.heading(self.state[ids, QPOS][:, 3:7])
         if self.config.push_interval_s > 0:
-            self._next_push[ids] = self._rng.uniform(0.5, 1.0, len(ids)) * self.config.push_interval_s
+            self._next_push[ids] = first_push_times(self._rng, len(ids), self.config.push_interval_s)
 
     # step -------------------------------------------------------------------------------------
     def step(self, actions: np.ndarray):
         actions = np.clip(np.asarray(actions, dtype=np.float64), self.lower, self.upper)
         self._apply_pushes()
         late = np.arange(self.substeps)[None, :, None] < self.latency[:, None, None]
-        control = np.where(late, self.last_action[:, None, :], actions[:, None, :])
-        self._runner.rollout(self.models, self._datas, self.state, control,
-                             nstep=self.substeps, state=self._out_state, sensordata=self._out_sensor)
-        new_state = self._out_state[:, -1]
-        # MuJoCo resets a diverging simulation itself (bad qacc/qvel warnings), which shows as
-        # a clock that did not advance; also catch what it lets through
-        expected_time = self.state[:, 0] + self.substeps * self.physics_dt
-        unstable = (~np.all(np.isfinite(new_state), axis=1)
-                    | (np.abs(new_state[:, 0] - expected_time) > 1e-6)
-                    | (np.nan_to_num(np.abs(new_state[:, _QVEL]), nan=np.inf).max(axis=1) > 1e3))
-        self.state[:] = np.where(unstable[:, None], self.state, new_state)
-        touch = self._out_sensor[:, :, self._touch_adr]
-        self.contacts = (np.mean(touch > self.config.contact_force, axis=1) >= 0.5).astype(np.float64)
-        q, qd = self.state[:, _QPOS][:, 7:], self.state[:, _QVEL][:, 6:]
-        self.torque = np.clip(self.kp * (actions - q) - self.kd * qd,
-                              -robot.TORQUE_LIMIT, robot.TORQUE_LIMIT)
+        unstable = self.physics.step(np.where(late, self.last_action[:, None, :], actions[:, None, :]))
+        self.contacts = self.physics.contacts(self.config.contact_force)
+        q, qd = self.state[:, QPOS][:, 7:], self.state[:, QVEL][:, 6:]
+        self.torque = servo_torque(self.kp, self.kd, actions, q, qd)
         prev_action = self.last_action
         self.last_action = actions
         self.steps += 1
@@ -249,49 +206,32 @@ class PupperVecEnv:
         return obs, rew, terminated, truncated, info
 
     def _apply_pushes(self) -> None:
+        """Each robot is pushed `push_interval_s` after its last push (its first, a random
+        share of the interval after its reset: `first_push_times`)."""
         if self.config.push_interval_s <= 0:
             return
         t = self.steps * self.control_dt
         due = np.flatnonzero(t >= self._next_push)
         if len(due) == 0:
             return
-        angle = self._rng.uniform(0, 2 * np.pi, len(due))
-        kick = self.config.push_speed * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-        self.state[due, _QVEL.start:_QVEL.start + 2] += kick
+        self.physics.kick(due, self._rng, self.config.push_speed)
         self._next_push[due] = t[due] + self.config.push_interval_s
 
     # observation ------------------------------------------------------------------------------
     def observe(self) -> dict[str, np.ndarray]:
-        qpos, qvel = self.state[:, _QPOS], self.state[:, _QVEL]
-        quat = qpos[:, 3:7]
-        return {
-            "time": self.steps * self.control_dt,
-            "base_pos": qpos[:, 0:3].copy(),
-            "base_quat": quat.copy(),
-            "base_lin_vel": qvel[:, 0:3].copy(),
-            "base_ang_vel": qvel[:, 3:6].copy(),
-            "gravity": kin.gravity_in_base(quat),
-            "joint_pos": qpos[:, 7:].copy(),
-            "joint_vel": qvel[:, 6:].copy(),
-            "last_action": self.last_action.copy(),
-            "contacts": self.contacts.copy(),
-        }
+        body = self.physics.observe()
+        return {"time": self.steps * self.control_dt,
+                **{k: body[k] for k in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel")},
+                "gravity": kin.gravity_in_base(body["base_quat"]),
+                "joint_pos": body["joint_pos"], "joint_vel": body["joint_vel"],
+                "last_action": self.last_action.copy(), "contacts": self.contacts.copy()}
 
     def fallen(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        up_z = kin.up_axis_z(obs["base_quat"])
-        return (obs["base_pos"][:, 2] < self.config.fall_height) | (up_z < self.config.fall_up_z)
+        return fallen(obs["base_pos"][:, 2], obs["base_quat"], self.config.fall_height, self.config.fall_up_z)
 
     def step_record(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """What a trajectory keeps of the step just taken (see gaitpref.sim.record)."""
-        return {
-            "time": obs["time"], "qpos": self.state[:, _QPOS].copy(),
-            "base_pos": obs["base_pos"], "base_quat": obs["base_quat"],
-            "base_lin_vel": obs["base_lin_vel"], "base_ang_vel": obs["base_ang_vel"],
-            "forward_velocity": kin.forward_velocity(obs["base_quat"], obs["base_lin_vel"]),
-            "pitch": kin.pitch(obs["base_quat"]), "contacts": obs["contacts"],
-            "joint_pos": obs["joint_pos"], "joint_vel": obs["joint_vel"],
-            "action": self.last_action.copy(), "torque": self.torque.copy(),
-        }
+        return self.physics.record(obs, obs["time"], obs["contacts"], self.last_action.copy(), self.torque.copy())
 
     def _reward(self, record: dict[str, np.ndarray], prev_action: np.ndarray, info: dict) -> np.ndarray:
         """r_omega for this step, each gait's pattern on the env's own clock (shift 0); the
@@ -306,7 +246,7 @@ class PupperVecEnv:
         return sum(info["reward_terms"].values())
 
     def close(self) -> None:
-        self._runner.close()
+        self.physics.close()
 
     def __enter__(self):
         return self

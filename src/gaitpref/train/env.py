@@ -43,8 +43,9 @@ from tensordict import TensorDict
 
 from gaitpref.policies import action_space, pupper
 from gaitpref.policies.action_space import ACTION_SPACES, ActionSpace
-from gaitpref.robot import model as robot
+from gaitpref.robot import frame as slots
 from gaitpref.robot import kinematics as kin
+from gaitpref.robot import model as robot
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 from gaitpref.task.gaits import RunningGaitMatch, gait_phase
 from gaitpref.task.envelope import envelope_table
@@ -149,11 +150,11 @@ class PupperTrainEnv(_RslVecEnv):
         if self.config.env.obs_noise:
             level = self.config.env.obs_noise
             u = lambda scale, k: self._rng.uniform(-scale * level, scale * level, (n, k))  # noqa: E731
-            frame[:, 0:3] += u(NOISE["ang_vel"], 3)
-            g = frame[:, 3:6] + u(NOISE["gravity"], 3)
-            frame[:, 3:6] = g / np.linalg.norm(g, axis=1, keepdims=True)
-            frame[:, 12:24] += u(NOISE["joint"], 12)
-            frame[:, 24:36] += u(NOISE["last_action"], 12)
+            frame[:, slots.ANG_VEL] += u(NOISE["ang_vel"], 3)
+            g = frame[:, slots.GRAVITY] + u(NOISE["gravity"], 3)
+            frame[:, slots.GRAVITY] = g / np.linalg.norm(g, axis=1, keepdims=True)
+            frame[:, slots.JOINT_POS] += u(NOISE["joint"], 12)
+            frame[:, slots.LAST_ACTION] += u(NOISE["last_action"], 12)
         self.frames = pupper.push_frame(self.frames, frame)
 
     def actor_input(self) -> np.ndarray:
