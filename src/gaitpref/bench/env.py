@@ -1,6 +1,8 @@
 """`gaitpref bench env`: control steps per second of the batched env with the controller, at
 batch 1, 64 and 256, against Gymnasium's Ant-v5 in a SyncVectorEnv of 16 measured in the
-same run."""
+same run, and at batch 256 against raw `mujoco.rollout` replaying the very same controls
+from the same states in one call (the physics alone: `raw_ratio` is the share of the
+physics' own speed the env and the controller keep; the issue 23 target is >= 0.85)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import time
 import numpy as np
 
 
-def ours(batch: int, seconds: float) -> float:
+def _controller_env(batch: int):
     from gaitpref.policies.controller import GaitController
     from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 
@@ -22,13 +24,43 @@ def ours(batch: int, seconds: float) -> float:
     obs, _ = env.reset(seed=0)
     for _ in range(5):  # warm up
         obs, *_ = env.step(policy.act(obs, omegas))
+    return env, lambda obs: env.step(policy.act(obs, omegas))[0], obs
+
+
+def ours(batch: int, seconds: float) -> float:
+    env, step, obs = _controller_env(batch)
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        obs, *_ = env.step(policy.act(obs, omegas))
+        obs = step(obs)
         steps += batch
     rate = steps / (time.perf_counter() - start)
     env.close()
     return rate
+
+
+def ours_and_raw(batch: int, n_steps: int) -> tuple[float, float]:
+    """Control steps/s of the env with the controller over `n_steps` steps, and of raw
+    mujoco.rollout replaying the controls those steps sent, from the same start, in one call."""
+    import mujoco
+    from mujoco import rollout as mj_rollout
+
+    env, step, obs = _controller_env(batch)
+    start_state, controls = env.state.copy(), []
+    physics_step = env.physics.step
+    env.physics.step = lambda control: (controls.append(control.copy()), physics_step(control))[1]
+    t0 = time.perf_counter()
+    for _ in range(n_steps):
+        obs = step(obs)
+    ours_rate = batch * n_steps / (time.perf_counter() - t0)
+    models, nthread = env.models, env.physics.nthread
+    env.close()
+    control = np.concatenate(controls, axis=1)
+    datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
+    with mj_rollout.Rollout(nthread=nthread) as runner:
+        t0 = time.perf_counter()
+        runner.rollout(models, datas, start_state, control, nstep=control.shape[1])
+        raw_rate = batch * n_steps / (time.perf_counter() - t0)
+    return ours_rate, raw_rate
 
 
 def ant(num_envs: int, seconds: float) -> float:
@@ -59,7 +91,13 @@ def main(argv: list[str] | None = None) -> int:
     for batch in (1, 64, 256):
         figures[batch] = ours(batch, args.seconds)
         print(f"pupper batch={batch:<4d} control_steps_per_s={figures[batch]:.0f}", flush=True)
+    n_steps = max(10, int(figures[256] * args.seconds / 256))
+    with_controller, raw = ours_and_raw(256, n_steps)
+    print(f"pupper batch=256 over {n_steps} steps: env+controller control_steps_per_s={with_controller:.0f} "
+          f"raw mujoco.rollout of the same controls steps_per_s={raw:.0f} raw_ratio={with_controller / raw:.2f}",
+          flush=True)
     ant_rate = ant(16, args.seconds)
     print(f"gymnasium Ant-v5 SyncVectorEnv(16) steps_per_s={ant_rate:.0f}", flush=True)
-    print(f"env_steps_per_s={figures[256]:.0f} ant_ratio={figures[256] / ant_rate:.2f}")
+    print(f"env_steps_per_s={figures[256]:.0f} ant_ratio={figures[256] / ant_rate:.2f} "
+          f"raw_ratio={with_controller / raw:.2f}")
     return 0

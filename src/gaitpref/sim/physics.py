@@ -56,7 +56,7 @@ class RobotBatch:
             model.opt.timestep = self.physics_dt
         self.model = model
         self.models = [copy.copy(model) for _ in range(self.n)] if per_robot_models else [model] * self.n
-        nthread = sim_threads(nthread)
+        self.nthread = nthread = sim_threads(nthread)
         self._datas = [mujoco.MjData(model) for _ in range(nthread)]
         self._runner = mj_rollout.Rollout(nthread=nthread)
         self._scratch = mujoco.MjData(model)
@@ -124,8 +124,13 @@ class RobotBatch:
             self._out[nstep] = (np.zeros((self.n, nstep, self.nstate)),
                                 np.zeros((self.n, nstep, self.model.nsensordata)))
         out_state, out_sensor = self._out[nstep]
+        control = np.ascontiguousarray(control, dtype=np.float64)
+        if control.shape != (self.n, nstep, robot.NUM_JOINTS):
+            raise ValueError(f"control must be ({self.n}, nstep, {robot.NUM_JOINTS}), got {control.shape}")
+        # every array is ours, C-ordered float64 of the shapes rollout wants: its per-call
+        # checks (two mj_stateSize per model) would be a few % of the step
         self._runner.rollout(self.models, self._datas, self.state, control, nstep=nstep,
-                             state=out_state, sensordata=out_sensor)
+                             state=out_state, sensordata=out_sensor, skip_checks=True)
         new = out_state[:, -1]
         expected_time = self.state[:, 0] + nstep * self.physics_dt
         unstable = (~np.all(np.isfinite(new), axis=1)
