@@ -22,6 +22,7 @@ from gaitpref.policies.contract import GRIDS, grid_omegas
 from gaitpref.policies.controller import GaitController
 from gaitpref.robot import model as robot
 from gaitpref.rollout import RolloutSpec, rollout_batch
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 
 class _Recording(GaitController):
@@ -53,7 +54,7 @@ def main() -> None:
     for gait in GRIDS:
         controller = _Recording()
         for seed in parse_seeds(args.seeds):
-            rollout_batch(grid_omegas(gait), RolloutSpec(seconds=10.0, seed=seed), policy=controller)
+            rollout_batch(grid_omegas(gait), RolloutSpec(seconds=ROLLOUT_SECONDS, seed=seed), policy=controller)
         offsets = np.abs(np.clip(np.concatenate(controller.settled), lower, upper) - robot.DEFAULT_POSE)
         largest = offsets.max(axis=0)
         print(f"{gait}: largest |target - default| per joint (rad): {np.round(largest, 3).tolist()}")

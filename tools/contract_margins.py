@@ -14,6 +14,7 @@ import sys
 from gaitpref.policies.contract import CONTRACT_SEEDS, GRIDS, grid_omegas, seed_statistic, threshold_margins
 from gaitpref.policies.controller import ControllerConfig, GaitController
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 args = sys.argv[1:]
 statistic = "--statistic" in args
@@ -33,7 +34,7 @@ block = len(CONTRACT_SEEDS) if statistic else 1
 for gait in gaits:
     omegas = grid_omegas(gait)
     per_seed = {seed: [summarize(r, o) for o, r in zip(omegas, rollout_batch(
-        omegas, RolloutSpec(seconds=10.0, seed=seed), policy=GaitController(config)))] for seed in seeds}
+        omegas, RolloutSpec(seconds=ROLLOUT_SECONDS, seed=seed), policy=GaitController(config)))] for seed in seeds}
     blocks = [list(seeds)[i:i + block] for i in range(0, len(seeds) - block + 1, block)]
     for members in ([list(seeds)] if not statistic else blocks):
         worst: dict[str, tuple[float, str]] = {}

@@ -32,12 +32,12 @@ from gaitpref.policies.contract import (GRIDS, MIN_MARGIN, PITCH_TOLERANCE, grid
                                        velocity_tolerance)
 from gaitpref.policies.controller import ControllerConfig, GaitController
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
+from gaitpref.task.envelope import ROLLOUT_SECONDS, TASK_SPACE
 from gaitpref.task.omega import GAITS, Omega
 
 MARGIN = 0.04  # issue 11 asks for 0.03; a little more so the verdict holds on other seeds
 YAW_LIMIT = 0.015
-EXTRA_VELOCITIES = (-0.5, -0.25, 0.0, 0.25, 0.5)
-EXTRA_PITCHES = (-0.3, 0.0, 0.3)
+EXTRA_VELOCITIES, EXTRA_PITCHES = TASK_SPACE.grid()  # bound's policy grid: the task space's
 # the search moves each setting in units of its size, at least these (settings that start at 0)
 SCALE_FLOOR = {"swing_overshoot": 0.3, "swing_overshoot_backward": 0.3, "stance_width": 0.01,
                "lead_s": 0.02, "stroke_shift_per_speed": 0.03, "touchdown_early": 0.1,
@@ -106,7 +106,7 @@ def with_values(base: ControllerConfig, gait: str, names: list[str], values) -> 
 def score(configs: list[ControllerConfig], gait: str, reps: int, seed: int, median: bool = False) -> list[float]:
     grid = cells(gait)
     omegas = [o for o, _ in grid for _ in range(reps)] * len(configs)
-    records = rollout_batch(omegas, RolloutSpec(seconds=10.0, seed=seed),
+    records = rollout_batch(omegas, RolloutSpec(seconds=ROLLOUT_SECONDS, seed=seed),
                             policy=GroupedController(configs, len(grid) * reps))
     per = len(grid) * reps
     out = []

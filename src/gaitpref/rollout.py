@@ -18,6 +18,7 @@ from gaitpref.robot import kinematics as kin
 from gaitpref.sim.physics import assemble_records
 from gaitpref.sim.record import save_record
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 from gaitpref.task.gaits import gait_margin, gait_match
 from gaitpref.task.omega import Omega
 from gaitpref.task.reward import RewardFeatures, trajectory_return
@@ -27,7 +28,7 @@ SETTLE_S = 1.0  # summary figures skip the ramp-in after reset
 
 @dataclass(frozen=True)
 class RolloutSpec:
-    seconds: float = 10.0
+    seconds: float = ROLLOUT_SECONDS
     seed: int = 0
     policy: str = "controller"
     env: EnvConfig = EnvConfig(episode_seconds=1e9, compute_reward=False)

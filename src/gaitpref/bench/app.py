@@ -32,6 +32,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from gaitpref.task.envelope import ROLLOUT_SECONDS
+
 DESCRIPTIONS = ("a happy dog", "a nervous dog", "proud and bouncy", "a tired old dog walking home",
                 "an excited puppy", "a sneaky cat", "a dog that is scared of the vacuum")
 
@@ -116,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="gaitpref bench app", description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=bounded(int, 1, len(DESCRIPTIONS)), default=5)
     parser.add_argument("-n", type=bounded(int, N_MIN, N_MAX), default=4, help="candidates per round (default 4)")
-    parser.add_argument("--seconds", type=bounded(float, 0.5, 60), default=10.0, help="rollout length (default 10)")
+    parser.add_argument("--seconds", type=bounded(float, 0.5, 60), default=ROLLOUT_SECONDS,
+                        help="rollout length (default %(default)g)")
     parser.add_argument("--no-videos", action="store_true",
                         help="serve without background MP4 rendering")
     args = parser.parse_args(argv)

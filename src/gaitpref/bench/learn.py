@@ -12,6 +12,9 @@ from __future__ import annotations
 import sys
 import time
 
+from gaitpref.robot.model import CONTROL_DT
+from gaitpref.task.envelope import ROLLOUT_SECONDS
+
 
 def main(argv: list[str] | None = None) -> int:
     from gaitpref.cli.checks import bounded, non_negative_int
@@ -20,7 +23,8 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = Parser(prog="gaitpref bench learn", description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", default="4,8,12", help="numbers of ranked rollouts")
-    parser.add_argument("--seconds", type=bounded(float, 2, 60), default=10.0, help="rollout length (10 s = 500 steps)")
+    parser.add_argument("--seconds", type=bounded(float, 2, 60), default=ROLLOUT_SECONDS,
+                        help="rollout length (default %(default)g s)")
     parser.add_argument("--k", type=bounded(int, 1, 1000), default=50, help="segment length")
     parser.add_argument("--repeats", type=bounded(int, 1, 1000), default=5, help="timed fits per size (median)")
     parser.add_argument("--threads", type=bounded(int, 1, 256), default=1, help="torch intra-op threads (1: these tensors are too small to gain from more)")
@@ -32,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         sizes = []
     if not sizes or not all(2 <= s <= MAX_ROLLOUTS for s in sizes):
         parser.error(f"--sizes must be integers in [2, {MAX_ROLLOUTS}] separated by commas, got {args.sizes!r}")
-    if args.k * 0.02 >= args.seconds:  # 50 Hz: a segment must fit in the rollout
+    if args.k * CONTROL_DT >= args.seconds:  # a segment must fit in the rollout
         parser.error(f"--k {args.k} steps is longer than a {args.seconds:g} s rollout")
 
     import numpy as np

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from gaitpref.bench.app import DESCRIPTIONS, load_line, running_server, streamed
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 STUDY_EXECUTORS = (("here", None, 1), ("jobs2", None, 2), ("ray1", "local", 1), ("ray2", "local", 2))
 
@@ -134,7 +135,7 @@ def bench_app(sessions: int, n: int, seconds: float, which: tuple[str, ...]) -> 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="gaitpref bench scaling", description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=2, help="study seeds (default 2: 10 groups, 50 cells)")
-    parser.add_argument("--seconds", type=float, default=10.0, help="rollout length (default 10)")
+    parser.add_argument("--seconds", type=float, default=ROLLOUT_SECONDS, help="rollout length (default %(default)g)")
     parser.add_argument("--sessions", type=int, default=20, help="app sessions at once (default 20)")
     parser.add_argument("-n", type=int, default=4, help="candidates per app round (default 4)")
     parser.add_argument("--only", default=",".join([s for s, _, _ in STUDY_EXECUTORS] + ["lock", "workers2"]),

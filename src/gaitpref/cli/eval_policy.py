@@ -10,6 +10,7 @@ from pathlib import Path
 
 from gaitpref.cli.checks import non_negative_int, prepare_output_file
 from gaitpref.errors import ConfigError
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -26,7 +27,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(friction, mass, CoM, kp and kd as the shipped policy was trained)")
     parser.add_argument("--gaits", default="trot,pace,bound", help="comma list of gaits")
     parser.add_argument("--random", type=int, default=15, help="random omegas besides the grid")
-    parser.add_argument("--seconds", type=float, default=10.0,
+    parser.add_argument("--seconds", type=float, default=ROLLOUT_SECONDS,
                         help="seconds per rollout (in the harness: after the startup move and fade-in)")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--seeds", help="comma list of seeds (overrides --seed), e.g. 0,1,2")

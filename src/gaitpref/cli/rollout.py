@@ -8,13 +8,14 @@ from pathlib import Path
 
 from gaitpref.cli.checks import non_negative_int, prepare_output_dir
 from gaitpref.errors import ConfigError
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--omega", required=True,
                         help="velocity,pitch,trot,pace,bound e.g. 0.25,0.15,1,0,0")
     parser.add_argument("--policy", default="controller", choices=["controller", "learned"])
-    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--seconds", type=float, default=ROLLOUT_SECONDS)
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--no-video", action="store_true", help="skip video.mp4")
     parser.add_argument("--out", required=True, type=Path, help="output directory")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gaitpref.task import envelope
 from gaitpref.task.envelope import ENVELOPES
 from gaitpref.task.omega import GAITS, Omega
 
@@ -30,8 +31,7 @@ CONTRACT_SEEDS = (0, 1, 2, 3, 4)
 
 
 def grid_omegas(gait: str) -> list[Omega]:
-    velocities, pitches, _ = GRIDS[gait]
-    return [Omega.make(v, p, gait) for v in velocities for p in pitches]
+    return envelope.grid_omegas((gait,))
 
 
 def velocity_tolerance(gait: str, velocity: float) -> float:

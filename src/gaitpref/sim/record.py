@@ -6,7 +6,7 @@ saved as `trajectory.npz`. Keys:
   qpos (T,19) full MuJoCo qpos (for rendering); base_pos (T,3); base_quat (T,4) wxyz
   base_lin_vel (T,3) world frame; base_ang_vel (T,3) base frame
   forward_velocity (T,) world velocity projected on the heading; pitch (T,) rad, + = nose up
-  contacts (T,4) feet FR, FL, RR, RL in {0,1}
+  contacts (T,4) feet FR, FL, BR, BL (the robot's order) in {0,1}
   joint_pos, joint_vel, action (joint targets), torque: (T,12)
   omega (5,) the omega the rollout was conditioned on; fell () bool; unstable () bool
 """

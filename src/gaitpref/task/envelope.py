@@ -15,7 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitpref.task.omega import GAITS, PITCH_BOUNDS, VELOCITY_BOUNDS
+from gaitpref.task.omega import GAITS, PITCH_BOUNDS, VELOCITY_BOUNDS, Omega
+
+
+# the evaluation grid, declared once: velocity at these fractions of a gait's reach, pitch at
+# every other one (the contract, the evaluation, the tuner and training's grid draws read it)
+GRID_STEPS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+PITCH_GRID_STEPS = GRID_STEPS[::2]
+ROLLOUT_SECONDS = 10.0  # a rollout's default length: the contract's, the evaluation's and the app's
 
 
 @dataclass(frozen=True)
@@ -33,21 +40,34 @@ class Envelope:
                 np.clip(pitch, -self.max_pitch, self.max_pitch))
 
     def grid(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Velocity in five steps and pitch in three across the envelope (the acceptance grid)."""
-        velocities = tuple(float(v) for v in np.linspace(-self.max_speed, self.max_speed, 5))
-        pitches = (-self.max_pitch, 0.0, self.max_pitch)
+        """Velocity in five steps and pitch in three across the envelope (the acceptance
+        grid: `GRID_STEPS` and `PITCH_GRID_STEPS` of its reach)."""
+        velocities = tuple(float(v) for v in np.linspace(-self.max_speed, self.max_speed, len(GRID_STEPS)))
+        pitches = tuple(self.max_pitch * s if s else 0.0 for s in PITCH_GRID_STEPS)
         return velocities, pitches
 
     def describe(self) -> str:
         return f"|velocity| <= {self.max_speed:g} m/s and |pitch| <= {self.max_pitch:g} rad"
 
 
+TASK_SPACE = Envelope(VELOCITY_BOUNDS[1], PITCH_BOUNDS[1])  # the whole task space, as one envelope
+
+
 ENVELOPES: dict[str, Envelope] = {
-    "trot": Envelope(VELOCITY_BOUNDS[1], PITCH_BOUNDS[1]),
-    "pace": Envelope(VELOCITY_BOUNDS[1], PITCH_BOUNDS[1]),
+    "trot": TASK_SPACE,
+    "pace": TASK_SPACE,
     "bound": Envelope(0.25, 0.15),
 }
 assert tuple(ENVELOPES) == GAITS
+
+
+def grid_omegas(gaits=GAITS) -> list[Omega]:
+    """Each gait's envelope grid (`Envelope.grid`), gait by gait, velocity-major."""
+    out = []
+    for g in gaits:
+        velocities, pitches = ENVELOPES[g].grid()
+        out += [Omega.make(v, p, g) for v in velocities for p in pitches]
+    return out
 
 
 def envelope_table() -> np.ndarray:

@@ -1,7 +1,7 @@
 """SayTap-style desired foot-contact patterns for trot, pace and bound.
 
-Legs are ordered FR, FL, RR, RL everywhere in the project. A leg is in stance (1) while its
-own phase, (phase + offset) mod 1, is below the gait's stance ratio.
+Legs are the robot's, in its order FR, FL, BR, BL (gaitpref.robot.model.LEG_LABELS). A leg is
+in stance (1) while its own phase, (phase + offset) mod 1, is below the gait's stance ratio.
 """
 
 from __future__ import annotations
@@ -11,8 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitpref.task.omega import GAITS
-
-LEGS: tuple[str, ...] = ("FR", "FL", "RR", "RL")
 
 
 @dataclass(frozen=True)
@@ -39,9 +37,9 @@ class GaitPattern:
 
 
 PATTERNS: dict[str, GaitPattern] = {
-    # diagonal pairs (FR+RL, FL+RR) half a cycle apart
+    # diagonal pairs (FR+BL, FL+BR) half a cycle apart
     "trot": GaitPattern("trot", 0.36, 0.6, (0.0, 0.5, 0.5, 0.0)),
-    # lateral pairs (FR+RR, FL+RL) half a cycle apart, a shorter cycle
+    # lateral pairs (FR+BR, FL+BL) half a cycle apart, a shorter cycle
     "pace": GaitPattern("pace", 0.30, 0.6, (0.0, 0.5, 0.0, 0.5)),
     # front pair, then rear pair half a cycle later
     "bound": GaitPattern("bound", 0.30, 0.55, (0.0, 0.0, 0.5, 0.5)),

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from gaitpref.robot import kinematics as kin
+from gaitpref.robot import model as robot
 from gaitpref.task.gaits import gait_agreement_features
 
 
@@ -77,7 +78,7 @@ class RewardFeatures:
         ang = np.asarray(record["base_ang_vel"], dtype=np.float64)
         heading = kin.heading(np.asarray(record["base_quat"], dtype=np.float64))
         if heading_ref is None:
-            dt = float(np.mean(np.diff(np.asarray(record["time"], dtype=np.float64), axis=-1))) if heading.shape[-1] > 1 else 0.02
+            dt = float(np.mean(np.diff(np.asarray(record["time"], dtype=np.float64), axis=-1))) if heading.shape[-1] > 1 else robot.CONTROL_DT
             ref = kin.course_references(heading, dt)
         else:
             ref = np.asarray(heading_ref, dtype=np.float64)[..., None]

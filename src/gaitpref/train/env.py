@@ -48,7 +48,7 @@ from gaitpref.robot import kinematics as kin
 from gaitpref.robot import model as robot
 from gaitpref.sim.vec_env import EnvConfig, PupperVecEnv
 from gaitpref.task.gaits import RunningGaitMatch, gait_phase
-from gaitpref.task.envelope import envelope_table
+from gaitpref.task.envelope import GRID_STEPS, envelope_table
 from gaitpref.task.omega import GAITS
 from gaitpref.task.reward import RewardWeights
 from gaitpref.train.config import TrainConfig
@@ -58,10 +58,12 @@ try:  # rsl-rl's abstract base; the adapter works without it (duck typing) in ca
 except ImportError:  # pragma: no cover
     _RslVecEnv = object
 
-GRID_STEPS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])  # grid values, as fractions of a gait's envelope
 # forward & lateral velocity, pitch, roll, height, contacts (4), errors (2), clock (2), heading
 # off the course reference (1): what the actor cannot observe, for the critic's values
 PRIVILEGED_DIM = 14
+# a grid draw's velocity and pitch, as fractions of the gait's reach: the grid's velocity steps
+# for both (for pitch they include the half steps between its grid values)
+GRID_DRAWS = np.array(GRID_STEPS)
 SETTLE_S = 1.0  # tracking statistics skip the first second of an episode (as gaitpref.rollout)
 # the robot's training observation noise, uniform +- (pupper-v3.md section 6)
 NOISE = {"ang_vel": 0.1, "gravity": 0.05, "joint": 0.05, "last_action": 0.01}
@@ -112,7 +114,7 @@ class PupperTrainEnv(_RslVecEnv):
         odds = np.asarray(self.config.env.gait_odds, dtype=np.float64)
         gait = rng.choice(3, n, p=odds / odds.sum()) if gait is None else np.asarray(gait)
         reach = envelope_table()[gait]  # (n, 2): max speed, max pitch
-        fraction = [np.where(rng.random(n) < frac, rng.choice(GRID_STEPS, n), rng.uniform(-1.0, 1.0, n))
+        fraction = [np.where(rng.random(n) < frac, rng.choice(GRID_DRAWS, n), rng.uniform(-1.0, 1.0, n))
                     for _ in range(2)]
         return np.column_stack([fraction[0] * reach[:, 0], fraction[1] * reach[:, 1], np.eye(3)[gait]])
 

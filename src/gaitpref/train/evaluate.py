@@ -20,7 +20,7 @@ import numpy as np
 
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 from gaitpref.sim.vec_env import EnvConfig, Randomisation
-from gaitpref.task.envelope import ENVELOPES
+from gaitpref.task.envelope import ENVELOPES, ROLLOUT_SECONDS, grid_omegas
 from gaitpref.task.omega import GAITS, Omega
 
 CONDITIONS: dict[str, EnvConfig] = {
@@ -31,14 +31,6 @@ CONDITIONS: dict[str, EnvConfig] = {
     "randomised": EnvConfig(episode_seconds=1e9, randomisation=Randomisation(
         friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.8, 1.1), kd_range=(0.8, 1.4))),
 }
-
-
-def grid_omegas(gaits=GAITS) -> list[Omega]:
-    out = []
-    for g in gaits:
-        velocities, pitches = ENVELOPES[g].grid()
-        out += [Omega.make(v, p, g) for v in velocities for p in pitches]
-    return out
 
 
 def random_omegas(n: int, seed: int, gaits=GAITS) -> list[Omega]:
@@ -76,7 +68,7 @@ def rollout_runner(policy_factory) -> Runner:
     return run
 
 
-def evaluate(policy_factory=None, conditions=("nominal", "pushes"), n_random: int = 15, seconds: float = 10.0,
+def evaluate(policy_factory=None, conditions=("nominal", "pushes"), n_random: int = 15, seconds: float = ROLLOUT_SECONDS,
              seed: int = 0, gaits=GAITS, *, seeds: Sequence[int] | None = None,
              runner: Runner | None = None) -> list[Result]:
     """The grid and `n_random` random omegas (drawn from seed + 1000) under each condition, for
@@ -141,7 +133,7 @@ def final_line(results: list[Result]) -> str:
             f"yaw={a['yaw']:.4f} fall_rate={a['fall_rate']:.4f}")
 
 
-def harness_figures(net, spaces, seconds: float = 10.0, seed: int = 0,
+def harness_figures(net, spaces, seconds: float = ROLLOUT_SECONDS, seed: int = 0,
                     conditions: Sequence[str] = ("nominal",)) -> dict[str, dict[str, float]]:
     """The contract's figures per gait for a PupperNet as the robot would run it: exported to
     each gait's policy JSON (its action space), loaded by the robot loader's rules and run in
