@@ -40,7 +40,7 @@ GOLDEN = HERE / "golden.json"
 REPO = HERE.parent.parent
 DAGGER3 = REPO / "training" / "dagger3" / "latest.pt"
 PUBLISHED = REPO / "tests" / "deploy" / "data" / "policy_latest.json.gz"
-TIMING_KEYS = {"time", "wall_s", "steps_per_s", "collect_s", "fit_s", "learn_s"}
+TIMING_KEYS = {"time", "wall_s", "steps_per_s", "collect_s", "fit_s", "learn_s", "update_s"}
 
 
 def fingerprint(arrays: dict[str, np.ndarray]) -> str:

@@ -56,6 +56,7 @@ FOOT_OUTBOARD = 0.018
 FOOT_RADIUS = 0.01995
 STAND_HEIGHT = 0.1614  # base origin height in the default pose with the feet just touching
 MASS = 3.17
+GRAVITY = 9.81  # m/s^2: MuJoCo's default, which the MJCF keeps
 
 
 def foot_offsets() -> np.ndarray:

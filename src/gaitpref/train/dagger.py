@@ -17,13 +17,12 @@ over that time since the reset, which no robot observation shows. The input norm
 set once, after `normalise_after_iterations` teacher-driven iterations, from their samples
 (walking, not the start-up); fitting starts then. The buffer is not saved in checkpoints (it
 holds gigabytes): a resumed run aggregates anew from the resumed student.
-Run directory as gaitpref.train.runner's: latest.pt, model_<iter>.pt, policy.pt,
-config.json, tb/.
+The loop, the run directory (latest.pt, model_<iter>.pt, policy.pt, config.json, log.jsonl,
+tb/) and the log's layout are gaitpref.train.loop's, as PPO's.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -34,12 +33,14 @@ from gaitpref.errors import ConfigError
 from gaitpref.policies.action_space import ACTION_SPACES, U_LIMIT
 from gaitpref.policies.pupper import (PupperNet, action_spaces_from_checkpoint, load_pupper_checkpoint,
                                       net_from_checkpoint, save_pupper_checkpoint, training_state)
-from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
+from gaitpref.train.loop import TrainingLoop
 
 
-class DaggerTrainer(RunCheckpoints):
+class DaggerTrainer(TrainingLoop):
+    may_be_nan = ("loss",)  # NaN while the normalisation waits for walking data
+
     def __init__(self, config: TrainConfig, out_dir: Path, resume: Path | None = None,
                  progress: bool = True, command: str = ""):
         self.config = config.validate()
@@ -179,50 +180,22 @@ class DaggerTrainer(RunCheckpoints):
                      "config": self.config.to_dict(), "optimizer": self.optimizer.state_dict()}
         save_pupper_checkpoint(path, self.net, self.meta(), state, self.spaces)
 
-    # loop -------------------------------------------------------------------------------------
-    def learn(self, max_seconds: float | None = None) -> dict[str, float]:
-        from torch.utils.tensorboard import SummaryWriter
-        from tqdm import tqdm
+    # loop (gaitpref.train.loop) --------------------------------------------------------------
+    def iterate(self) -> tuple[dict[str, float], float, float]:
+        t0 = time.perf_counter()
+        figures = self.collect()
+        t1 = time.perf_counter()
+        figures["loss"] = self.fit()
+        t2 = time.perf_counter()
+        return figures, t1 - t0, t2 - t1
 
-        cfg = self.config
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        (self.out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
-        self.trim_log()
-        writer = SummaryWriter(log_dir=str(self.out_dir / "tb"), flush_secs=30)
-        bar = tqdm(total=cfg.total_steps, initial=min(self.steps, cfg.total_steps), unit="step",
-                   unit_scale=True, disable=not self.progress, mininterval=2.0, dynamic_ncols=True)
-        figures: dict[str, float] = {}
-        start = time.perf_counter()
-        try:
-            while self.steps < cfg.total_steps:
-                t0 = time.perf_counter()
-                figures = self.collect()
-                t1 = time.perf_counter()
-                figures["loss"] = self.fit()
-                t2 = time.perf_counter()
-                n = cfg.steps_per_iteration
-                self.steps += n
-                self.iteration += 1
-                self.wall_s += t2 - t0
-                figures.update(self.env.stats.pop(n))
-                figures.update(steps_per_s=n / (t2 - t0), collect_s=t1 - t0, fit_s=t2 - t1,
-                               lr=self.learning_rate(), buffer=float(self.size))
-                figures = self.log_iteration(figures)
-                for k, v in figures.items():
-                    writer.add_scalar(k if "/" in k else f"dagger/{k}", v, self.steps)
-                bar.update(min(n, max(0, cfg.total_steps - bar.n)))
-                bar.set_postfix_str(f"beta {figures['beta']:.2f} loss {figures['loss']:.4f} "
-                                    f"student_mse {figures['student_mse']:.4f} vel_err {figures['vel_err']:.3f} "
-                                    f"gait {figures['gait_match']:.2f} falls/ep {figures['falls_per_episode']:.2f}",
-                                    refresh=False)
-                self.save_if_due()
-                if max_seconds is not None and time.perf_counter() - start > max_seconds:
-                    break
-        finally:
-            bar.close()
-            self.save_final()
-            writer.close()
-        return figures
+    def counted_figures(self) -> dict[str, float]:
+        return {"lr": self.learning_rate(), "buffer": float(self.size)}
+
+    def postfix(self, figures: dict[str, float]) -> str:
+        return (f"beta {figures['beta']:.2f} loss {figures['loss']:.4f} student_mse {figures['student_mse']:.4f} "
+                f"vel_err {figures['vel_err']:.3f} gait {figures['gait_match']:.2f} "
+                f"falls/ep {figures['falls_per_episode']:.2f}")
 
     def close(self) -> None:
         self.env.close()

@@ -1,7 +1,8 @@
 """PPO on the robot-format gait policy: rsl-rl-lib's PPO (algorithm, MLP models, rollout
-storage) driven by a runner of our own in the style of rsl-rl's OnPolicyRunner, for a tqdm
-progress bar with reward and tracking errors, TensorBoard scalars (each reward term as
-reward/<name>), periodic checkpoints in our policy format, and resuming from them.
+storage) driven by the training loop DAgger runs too (gaitpref.train.loop, in the style of
+rsl-rl's OnPolicyRunner: a tqdm progress bar with reward and tracking errors, log.jsonl and
+TensorBoard scalars in one layout, each reward term as reward/<name>), periodic checkpoints in
+our policy format, and resuming from them.
 
 The actor is rsl-rl's MLPModel with the PupperNet's layout: its Gaussian is over the pre-tanh
 output z and the environment applies u = tanh(z), so the policy the robot runs is
@@ -21,8 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
-import math
 import time
 from pathlib import Path
 
@@ -32,9 +31,9 @@ from gaitpref.errors import ConfigError
 from gaitpref.policies.action_space import ACTION_SPACES
 from gaitpref.policies.pupper import (PupperNet, action_spaces_from_checkpoint, load_pupper_checkpoint,
                                       net_from_checkpoint, save_pupper_checkpoint, training_state)
-from gaitpref.train.checkpoints import RunCheckpoints
 from gaitpref.train.config import TrainConfig
 from gaitpref.train.env import PupperTrainEnv
+from gaitpref.train.loop import TrainingLoop
 
 
 def rsl_config(cfg: TrainConfig) -> dict:
@@ -60,7 +59,7 @@ def rsl_config(cfg: TrainConfig) -> dict:
     }
 
 
-class Trainer(RunCheckpoints):
+class Trainer(TrainingLoop):
     def __init__(self, config: TrainConfig, out_dir: Path, resume: Path | None = None,
                  progress: bool = True, command: str = ""):
         from rsl_rl.algorithms import PPO
@@ -101,7 +100,6 @@ class Trainer(RunCheckpoints):
             else:  # a DAgger run: its student becomes the actor
                 self._init_actor(net_from_checkpoint(payload), resume)
         self._freeze_actor_normalisation()
-        self.writer = None
 
     def _init_actor(self, net: PupperNet, source) -> None:
         actor = self.alg.actor
@@ -110,11 +108,13 @@ class Trainer(RunCheckpoints):
         except RuntimeError as exc:
             raise ConfigError(f"checkpoint {str(source)!r} does not fit [policy] hidden/activation: "
                               f"{str(exc).splitlines()[0]}") from None
-        with torch.no_grad():
-            actor.obs_normalizer._mean.copy_(net.obs_mean[None])
-            actor.obs_normalizer._std.copy_(net.obs_std[None])
-            actor.obs_normalizer._var.copy_(net.obs_std[None] ** 2)
-            actor.obs_normalizer.count.fill_(10**9)  # frozen below: the student's statistics stay
+        # the normaliser's buffers through torch's public state_dict (rsl-rl has no setter);
+        # the count is large so that it stays frozen below: the student's statistics stay
+        norm = actor.obs_normalizer
+        state = norm.state_dict()
+        state.update({"_mean": net.obs_mean[None], "_std": net.obs_std[None], "_var": net.obs_std[None] ** 2,
+                      "count": torch.full_like(state["count"], 10**9)})
+        norm.load_state_dict(state)
 
     def _freeze_actor_normalisation(self) -> None:
         # the actor's input normalisation is the student's (or, from scratch, learned during
@@ -128,8 +128,8 @@ class Trainer(RunCheckpoints):
         net = PupperNet(pol.history, tuple(pol.hidden), pol.activation, eps=float(actor.obs_normalizer.eps))
         net.mlp.load_state_dict(actor.mlp.state_dict())
         with torch.no_grad():
-            net.obs_mean.copy_(actor.obs_normalizer._mean.squeeze(0))
-            net.obs_std.copy_(actor.obs_normalizer._std.squeeze(0))
+            net.obs_mean.copy_(actor.obs_normalizer.mean)
+            net.obs_std.copy_(actor.obs_normalizer.std)
         return net.eval()
 
     def meta(self) -> dict:
@@ -144,78 +144,39 @@ class Trainer(RunCheckpoints):
                      "ppo_iterations": self.ppo_iterations}
         save_pupper_checkpoint(path, self.policy_net(), self.meta(), state, self.spaces)
 
-    # loop -------------------------------------------------------------------------------------
+    # loop (gaitpref.train.loop) --------------------------------------------------------------
     def _actor_trainable(self, trainable: bool) -> None:
         for p in self.alg.actor.parameters():
             p.requires_grad_(trainable)
 
-    def learn(self, max_seconds: float | None = None) -> dict[str, float]:
-        from torch.utils.tensorboard import SummaryWriter
-        from tqdm import tqdm
-
-        cfg = self.config
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        (self.out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
-        self.trim_log()
-        self.writer = SummaryWriter(log_dir=str(self.out_dir / "tb"), flush_secs=30)
-        bar = tqdm(total=cfg.total_steps, initial=min(self.steps, cfg.total_steps), unit="step",
-                   unit_scale=True, disable=not self.progress, mininterval=2.0, dynamic_ncols=True)
-        obs = self.env.get_observations()
+    def before_learning(self) -> None:
+        self._obs = self.env.get_observations()
         self.alg.train_mode()
-        figures: dict[str, float] = {}
-        start_wall = time.perf_counter()
-        try:
-            while self.steps < cfg.total_steps:
-                warmup = self.ppo_iterations < cfg.ppo.critic_warmup_iterations
-                self._actor_trainable(not warmup)
-                t0 = time.perf_counter()
-                with torch.inference_mode():
-                    for _ in range(cfg.ppo.num_steps_per_env):
-                        actions = self.alg.act(obs)
-                        obs, rewards, dones, extras = self.env.step(actions)
-                        self.alg.process_env_step(obs, rewards, dones, extras)
-                    self.alg.compute_returns(obs)
-                t1 = time.perf_counter()
-                losses = self.alg.update()
-                t2 = time.perf_counter()
-                n = cfg.steps_per_iteration
-                self.steps += n
-                self.iteration += 1
-                self.ppo_iterations += 1
-                self.wall_s += t2 - t0
-                figures = self.env.stats.pop(n)
-                figures.update({f"loss_{k}": float(v) for k, v in losses.items()})
-                figures.update(steps_per_s=n / (t2 - t0), collect_s=t1 - t0, learn_s=t2 - t1,
-                               lr=float(self.alg.learning_rate), critic_warmup=float(warmup),
-                               action_std=float(self.alg.get_policy().output_std.detach().mean()))
-                bad = [k for k, v in figures.items() if not math.isfinite(v)]
-                if bad:
-                    raise FloatingPointError(f"training diverged: {', '.join(bad)} not finite")
-                figures = self.log_iteration(figures)
-                self._log(figures)
-                bar.update(min(n, max(0, cfg.total_steps - bar.n)))
-                bar.set_postfix_str(f"rew {figures['reward_per_step']:+.2f} vel_err {figures['vel_err']:.3f} "
-                                    f"pitch_err {figures['pitch_err']:.3f} gait {figures['gait_match']:.2f} "
-                                    f"falls/ep {figures['falls_per_episode']:.2f}", refresh=False)
-                self.save_if_due()
-                if max_seconds is not None and time.perf_counter() - start_wall > max_seconds:
-                    break
-        finally:
-            self._actor_trainable(True)
-            bar.close()
-            self.save_final()
-            self.writer.close()
-        return figures
 
-    def _log(self, figures: dict[str, float]) -> None:
-        groups = {"reward_per_step": "train", "vel_err": "track", "pitch_err": "track",
-                  "gait_match": "track", "falls_per_episode": "track"}
-        for k, v in figures.items():
-            if k.startswith("reward/"):  # each reward term by name
-                self.writer.add_scalar(k, v, self.steps)
-                continue
-            group = groups.get(k, "loss" if k.startswith("loss_") else "perf")
-            self.writer.add_scalar(f"{group}/{k}", v, self.steps)
+    def after_learning(self) -> None:
+        self._actor_trainable(True)
+
+    def iterate(self) -> tuple[dict[str, float], float, float]:
+        cfg = self.config
+        warmup = self.ppo_iterations < cfg.ppo.critic_warmup_iterations
+        self._actor_trainable(not warmup)
+        t0 = time.perf_counter()
+        obs = self._obs
+        with torch.inference_mode():
+            for _ in range(cfg.ppo.num_steps_per_env):
+                actions = self.alg.act(obs)
+                obs, rewards, dones, extras = self.env.step(actions)
+                self.alg.process_env_step(obs, rewards, dones, extras)
+            self.alg.compute_returns(obs)
+        self._obs = obs
+        t1 = time.perf_counter()
+        losses = self.alg.update()
+        t2 = time.perf_counter()
+        self.ppo_iterations += 1
+        figures = {f"loss_{k}": float(v) for k, v in losses.items()}
+        figures.update(lr=float(self.alg.learning_rate), critic_warmup=float(warmup),
+                       action_std=float(self.alg.get_policy().output_std.detach().mean()))
+        return figures, t1 - t0, t2 - t1
 
     def close(self) -> None:
         self.env.close()
