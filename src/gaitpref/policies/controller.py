@@ -313,14 +313,12 @@ class GaitController:
     @staticmethod
     def _attitude(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
         """Rotation taking heading-frame vectors into the base frame for a body at the given
-        nose-up pitch and left-up roll."""
+        nose-up pitch and left-up roll: B^T for the body-to-heading B = R_y(pitch) R_x(roll)
+        (nose up turns about -y, left side up about -x), each filled in place."""
         cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
-        # base = R_y(-pitch) R_x(roll) applied to heading frame -> base-to-heading matrix B;
-        # we need B^T. Nose up = rotation about -y; left side up = rotation about -x.
-        one, zero = np.ones_like(cp), np.zeros_like(cp)
-        ry = np.stack([np.stack([cp, zero, -sp], -1), np.stack([zero, one, zero], -1),
-                       np.stack([sp, zero, cp], -1)], -2)  # about -y by pitch (body->heading)
-        rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1),
-                       np.stack([zero, sr, cr], -1)], -2)  # about -x by roll (body->heading)
+        ry = np.zeros(cp.shape + (3, 3))
+        ry[:, 0, 0], ry[:, 0, 2], ry[:, 1, 1], ry[:, 2, 0], ry[:, 2, 2] = cp, -sp, 1.0, sp, cp
+        rx = np.zeros(cp.shape + (3, 3))
+        rx[:, 0, 0], rx[:, 1, 1], rx[:, 1, 2], rx[:, 2, 1], rx[:, 2, 2] = 1.0, cr, -sr, sr, cr
         body_to_heading = ry @ rx
         return np.transpose(body_to_heading, (0, 2, 1))

@@ -35,18 +35,26 @@ MAX_REACH = np.sqrt(_K2 + _F2 + 2 * _R) - 1e-4
 MIN_REACH = np.sqrt(_K2 + _F2 - 2 * _R) + 0.02
 
 
-def _rot_y(th: np.ndarray) -> np.ndarray:
+def _rotation(th: np.ndarray, axis: int) -> np.ndarray:
+    """(..., 3, 3) right-handed rotations by th about base axis x (0) or y (1), filled in
+    place (no stacking: these run for every robot's legs at every control step)."""
     c, s = np.cos(th), np.sin(th)
-    one, zero = np.ones_like(c), np.zeros_like(c)
-    return np.stack([np.stack([c, zero, s], -1), np.stack([zero, one, zero], -1),
-                     np.stack([-s, zero, c], -1)], -2)
+    out = np.zeros(np.shape(th) + (3, 3))
+    a, b = (1, 2) if axis == 0 else (2, 0)  # the plane the rotation turns: y-z about x, z-x about y
+    out[..., axis, axis] = 1.0
+    out[..., a, a] = c
+    out[..., b, b] = c
+    out[..., a, b] = -s
+    out[..., b, a] = s
+    return out
+
+
+def _rot_y(th: np.ndarray) -> np.ndarray:
+    return _rotation(th, 1)
 
 
 def _rot_x(th: np.ndarray) -> np.ndarray:
-    c, s = np.cos(th), np.sin(th)
-    one, zero = np.ones_like(c), np.zeros_like(c)
-    return np.stack([np.stack([one, zero, zero], -1), np.stack([zero, c, -s], -1),
-                     np.stack([zero, s, c], -1)], -2)
+    return _rotation(th, 0)
 
 
 def _angles(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -57,8 +65,12 @@ def _angles(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def foot_fk(joints: np.ndarray) -> np.ndarray:
     """Joint angles (N, 12) -> foot centres relative to each hip, base frame (N, 4, 3)."""
     th1, th2, th3 = _angles(joints)
+    return _foot(_rot_y(th1), _rot_x(th2), th3)
+
+
+def _foot(r1: np.ndarray, r2: np.ndarray, th3: np.ndarray) -> np.ndarray:
     v = _K + np.einsum("nlij,lj->nli", _rot_y(th3), _F)
-    return np.einsum("nlij,nljk,nlk->nli", _rot_y(th1), _rot_x(th2), v)
+    return np.einsum("nlij,nljk,nlk->nli", r1, r2, v)
 
 
 def knee_fk(joints: np.ndarray) -> np.ndarray:
@@ -94,12 +106,20 @@ def holding_torques(joints: np.ndarray, force_base: np.ndarray) -> np.ndarray:
     th1, th2, th3 = _angles(joints)
     r1, r2 = _rot_y(th1), _rot_x(th2)
     r12 = np.einsum("nlij,nljk->nlik", r1, r2)
-    foot = foot_fk(joints)
+    foot = _foot(r1, r2, th3)
     knee = np.einsum("nlij,j->nli", r12, _K)
     side_y = np.zeros((4, 3))
     side_y[:, 1] = _S
     axis1 = np.broadcast_to(side_y, foot.shape)
     axis2 = np.einsum("nlij,j->nli", r1, np.array([-1.0, 0.0, 0.0]))
     axis3 = np.einsum("nlij,lj->nli", r12, side_y)
-    columns = [np.cross(axis1, foot), np.cross(axis2, foot), np.cross(axis3, foot - knee)]
+    columns = [_cross(axis1, foot), _cross(axis2, foot), _cross(axis3, foot - knee)]
     return -np.stack([np.sum(c * force_base, axis=-1) for c in columns], axis=-1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3), the products and differences np.cross forms, without
+    its per-call axis handling (it runs three times per control step)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
