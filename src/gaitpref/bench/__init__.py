@@ -1,1 +1,2 @@
-
+"""`gaitpref bench ...`: benchmarks that print figures (speed targets live here, not in
+tests). The top layer: may import every package."""

@@ -11,5 +11,5 @@ The harness and the reader share nothing with the training code (gaitpref.polici
 gaitpref.train): they are the robot's side of the contract, written from the robot's source,
 so a mismatch between what we train and what the robot runs shows up in their tests. The
 harness shares only the physics with training (gaitpref.sim.physics): the robot's logic is
-its own.
+its own. May import `sim`, `task`, `robot`, `files` and `errors`.
 """

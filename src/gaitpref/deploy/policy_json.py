@@ -165,7 +165,6 @@ def load_policy(source: Path | str | dict, params: ControllerParams = Controller
                               f"element [1], RTNeural the last), got {json.dumps(in_shape)}")
     n_in = int(in_shape[1])
     layers = _read_layers(doc, name, n_in)
-
     # neural_controller on_init: metadata over the yaml parameters
     kps = _scalar_broadcast(doc, name, "kp", params.kps)
     kds = _scalar_broadcast(doc, name, "kd", params.kds)
@@ -176,29 +175,13 @@ def load_policy(source: Path | str | dict, params: ControllerParams = Controller
     default = _vector(doc, name, "default_joint_pos", params.default_joint_pos)
     lower = _vector(doc, name, "joint_lower_limits", params.joint_lower_limits)
     upper = _vector(doc, name, "joint_upper_limits", params.joint_upper_limits)
-    use_imu = params.use_imu
-    if "use_imu" in doc:
-        if not isinstance(doc["use_imu"], bool):
-            raise PolicyJsonError(f"{name}: 'use_imu' must be true or false, got {json.dumps(doc['use_imu'])}")
-        use_imu = doc["use_imu"]
-    history = params.observation_history
-    if "observation_history" in doc:
-        history = doc["observation_history"]
-        if not _is_int(history) or history < 1:
-            raise PolicyJsonError(f"{name}: 'observation_history' must be a positive integer, got {json.dumps(history)}")
-        history = int(history)
+    use_imu, history = _imu_and_history(doc, name, params)
     if n_in != history * FRAME:
         raise PolicyJsonError(f"{name}: in_shape[1] = {n_in} but observation_history ({history}) x {FRAME} = "
                               f"{history * FRAME}; the robot refuses the policy")
-
-    # check_param_vector_size
-    sizes = {"action_scales": scales, "kps": kps, "kds": kds, "init_kps": params.init_kps,
-             "init_kds": params.init_kds, "default_joint_pos": default, "joint_lower_limits": lower,
-             "joint_upper_limits": upper}
-    for key, values in sizes.items():
-        if len(values) != NUM_JOINTS:
-            hint = " (not in config.yaml either: the JSON must supply it)" if len(values) == 0 else ""
-            raise PolicyJsonError(f"{name}: {key} has {len(values)} entries, expected {NUM_JOINTS}{hint}")
+    _check_sizes(name, {"action_scales": scales, "kps": kps, "kds": kds, "init_kps": params.init_kps,
+                        "init_kds": params.init_kds, "default_joint_pos": default, "joint_lower_limits": lower,
+                        "joint_upper_limits": upper})
     lower_a, upper_a = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
     bad = np.flatnonzero(lower_a > upper_a)
     if len(bad):
@@ -213,6 +196,30 @@ def load_policy(source: Path | str | dict, params: ControllerParams = Controller
         default_joint_pos=np.asarray(default, dtype=np.float64), lower=lower_a, upper=upper_a,
         use_imu=bool(use_imu), params=params, source=name,
         extra={k: v for k, v in doc.items() if k not in known})
+
+
+def _imu_and_history(doc: dict, name: str, params: ControllerParams) -> tuple[bool, int]:
+    """use_imu and observation_history: the JSON's, else config.yaml's."""
+    use_imu = params.use_imu
+    if "use_imu" in doc:
+        if not isinstance(doc["use_imu"], bool):
+            raise PolicyJsonError(f"{name}: 'use_imu' must be true or false, got {json.dumps(doc['use_imu'])}")
+        use_imu = doc["use_imu"]
+    history = params.observation_history
+    if "observation_history" in doc:
+        history = doc["observation_history"]
+        if not _is_int(history) or history < 1:
+            raise PolicyJsonError(f"{name}: 'observation_history' must be a positive integer, got {json.dumps(history)}")
+        history = int(history)
+    return use_imu, history
+
+
+def _check_sizes(name: str, sizes: dict[str, list]) -> None:
+    """check_param_vector_size: every per-joint parameter has one entry per joint."""
+    for key, values in sizes.items():
+        if len(values) != NUM_JOINTS:
+            hint = " (not in config.yaml either: the JSON must supply it)" if len(values) == 0 else ""
+            raise PolicyJsonError(f"{name}: {key} has {len(values)} entries, expected {NUM_JOINTS}{hint}")
 
 
 def _read_layers(doc: dict, name: str, n_in: int) -> tuple[Layer, ...]:

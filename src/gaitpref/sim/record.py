@@ -42,22 +42,10 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
     numbers, finiteness, contacts in {0, 1}, time increasing, dt one positive number, omega a
     valid Omega. A damaged or foreign file is a TrajectoryError naming it, never a traceback
     (or a NaN) from whatever reads it next."""
-    from gaitpref.errors import OmegaError
-    from gaitpref.task.omega import Omega
-
     path = Path(path)
     if path.is_dir():
         path = path / "trajectory.npz"
-    if not path.exists():
-        raise TrajectoryError(f"no trajectory at {path}")
-    from gaitpref.files import open_regular
-
-    fd = open_regular(path, "trajectory", TrajectoryError)  # a FIFO would block np.load
-    try:
-        with open(fd, "rb") as fh, np.load(fh, allow_pickle=False) as data:
-            record = {k: data[k] for k in data.files}
-    except Exception as exc:  # corrupt or foreign file
-        raise TrajectoryError(f"cannot read trajectory {path}: {exc}") from None
+    record = _read(path)
     missing = [k for k in STEP_KEYS + META_KEYS if k not in record]
     if missing:
         raise TrajectoryError(f"trajectory {path} lacks {', '.join(missing)}")
@@ -72,6 +60,26 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
     n_steps = len(record["time"]) if record["time"].ndim else 0
     if n_steps < 1:
         raise bad("time has no steps")
+    _check_steps(record, n_steps, bad)
+    _check_meta(record, bad)
+    return record
+
+
+def _read(path: Path) -> dict[str, np.ndarray]:
+    from gaitpref.files import open_regular
+
+    if not path.exists():
+        raise TrajectoryError(f"no trajectory at {path}")
+    fd = open_regular(path, "trajectory", TrajectoryError)  # a FIFO would block np.load
+    try:
+        with open(fd, "rb") as fh, np.load(fh, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except Exception as exc:  # corrupt or foreign file
+        raise TrajectoryError(f"cannot read trajectory {path}: {exc}") from None
+
+
+def _check_steps(record: dict[str, np.ndarray], n_steps: int, bad) -> None:
+    """Every per-step array: its shape, finite, contacts in {0, 1}, time increasing."""
     joints = record["joint_pos"].shape[1:]  # the robot's joint count, whatever the model
     for key in STEP_KEYS:
         arr = record[key]
@@ -89,6 +97,13 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
         raise bad("contacts must be 0 or 1")
     if n_steps > 1 and not np.all(np.diff(record["time"]) > 0):
         raise bad("time must increase from step to step")
+
+
+def _check_meta(record: dict[str, np.ndarray], bad) -> None:
+    """dt one positive number (made a 0-d array), fell and unstable flags, omega an Omega."""
+    from gaitpref.errors import OmegaError
+    from gaitpref.task.omega import Omega
+
     dt = record["dt"]
     if dt.size != 1 or not np.isfinite(dt).all() or not float(dt.reshape(-1)[0]) > 0:
         raise bad(f"dt must be one positive number of seconds, got {dt.tolist()!r}")
@@ -100,7 +115,6 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
         Omega.from_sequence(np.asarray(record["omega"]).reshape(-1))
     except OmegaError as exc:
         raise bad(str(exc)) from None
-    return record
 
 
 def slice_record(record: dict[str, np.ndarray], start: int, stop: int | None = None) -> dict:
