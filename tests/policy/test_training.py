@@ -160,6 +160,47 @@ def test_a_robot_that_does_not_reset_sees_exactly_its_own_last_frames(tiny_confi
         env.close()
 
 
+def test_the_robots_one_tick_action_delay_applies_the_previous_steps_targets(tiny_config):
+    """action_latency_p = 1: every step the motors get the targets commanded one step before
+    (the reset pose at the first), as the robot's controller with its one-tick delay does."""
+    from gaitpref.robot import model as robot
+
+    quiet = dict(push_interval_s=0.0, obs_noise=0.0, randomisation=Randomisation(), omega_resample_s=0.0)
+    rng = np.random.default_rng(5)
+    us = rng.uniform(-0.5, 0.5, (6, 8, 12))
+    applied = {}
+    for p in (0.0, 1.0):
+        env = PupperTrainEnv(tiny_config.replace(env=EnvSettings(action_latency_p=p, **quiet)))
+        try:
+            applied[p] = []
+            reset_pose = np.clip(robot.DEFAULT_POSE, env.env.lower, env.env.upper)  # the board's clamp
+            for u in us:
+                env.step_u(u)
+                applied[p].append(env.env.last_action.copy())
+        finally:
+            env.close()
+    np.testing.assert_array_equal(applied[1.0][0], np.tile(reset_pose, (8, 1)))
+    for k in range(1, len(us)):
+        np.testing.assert_array_equal(applied[1.0][k], applied[0.0][k - 1])
+    assert not np.allclose(applied[1.0][1], applied[0.0][1])
+
+
+def test_a_per_step_latency_draw_lags_the_imu_at_some_steps_and_not_others(tiny_config):
+    """latency_draw = "step": a fresh IMU-latency draw at every step (the robot's way), so a
+    robot's IMU is late at about imu_latency_p of its steps, not at all or none of them."""
+    env = PupperTrainEnv(tiny_config.replace(env=EnvSettings(latency_draw="step", imu_latency_p=0.5,
+                                                             push_interval_s=0.0, omega_resample_s=0.0)))
+    try:
+        lagged = []
+        for _ in range(40):
+            env.step_u(np.zeros((8, 12)))
+            lagged.append(env.imu_lagged.copy())
+        share = np.mean(lagged, axis=0)
+        assert np.all((share > 0.15) & (share < 0.85)), share
+    finally:
+        env.close()
+
+
 def test_a_resumed_run_logs_each_iteration_once_with_the_harness_figures(tiny_config, tmp_path):
     """log.jsonl: a line per iteration, the robot harness's contract figures every
     eval_interval iterations; lines written after the checkpoint a run resumes from are

@@ -44,7 +44,14 @@ class EnvSettings:
         friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.9, 1.1),
         kd_range=(0.8, 1.4), max_latency_s=0.004))
     obs_noise: float = 1.0  # x the robot's training observation noise (0: none)
-    imu_latency_p: float = 0.5  # chance per episode that the IMU reading is one step old
+    imu_latency_p: float = 0.5  # chance that the IMU reading is one step old (per `latency_draw`)
+    # chance at each control step that the motors get the previous step's targets: the robot's
+    # training draws a one-tick action delay with p = 0.8 at every tick (pupper-v3.md section
+    # 6) and the harness, and so the acceptance, runs it so; 0: only randomisation.max_latency_s
+    action_latency_p: float = 0.0
+    # "episode": one IMU-latency draw per episode; "step": a draw at every control step, the
+    # robot's way (and the harness's), with action_latency_p drawn per step alike
+    latency_draw: str = "episode"
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
     velocity_bonus_sigma: float = 0.1  # m/s
@@ -175,8 +182,11 @@ class TrainConfig:
             raise ConfigError(f"gait_odds must be three non-negative numbers, not all 0, got {list(odds)}")
         if self.policy.history < 1:
             raise ConfigError(f"policy.history must be >= 1, got {self.policy.history}")
-        if not 0 <= self.env.imu_latency_p <= 1:
-            raise ConfigError(f"env.imu_latency_p must be in [0, 1], got {self.env.imu_latency_p}")
+        for name in ("imu_latency_p", "action_latency_p"):
+            if not 0 <= getattr(self.env, name) <= 1:
+                raise ConfigError(f"env.{name} must be in [0, 1], got {getattr(self.env, name)}")
+        if self.env.latency_draw not in ("episode", "step"):
+            raise ConfigError(f"env.latency_draw must be episode or step, got {self.env.latency_draw!r}")
         d = self.dagger
         if not (0 <= d.beta_end <= 1 and 0 <= d.beta_start <= 1) or d.buffer_size < d.batch_size:
             raise ConfigError("dagger: betas must be in [0, 1] and buffer_size >= batch_size")

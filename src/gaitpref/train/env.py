@@ -4,9 +4,12 @@ PupperVecEnv, seen as the robot sees it.
 - The actor reads what the robot's neural_controller builds (gaitpref.policies.pupper): the
   36-float frame history, newest first, plus the gait one-hot, with the robot's training
   noise (uniform +-0.1 rad/s angular velocity, +-0.05 gravity, re-normalised, +-0.05 rad joint
-  angles, +-0.01 last action) and IMU latency (with probability `imu_latency_p`, drawn per
-  episode, angular velocity and gravity are one step old). Action latency (0-1 control step)
-  and the robot's domain randomisation are the env's (`[env.randomisation]`).
+  angles, +-0.01 last action) and IMU latency (with probability `imu_latency_p` angular
+  velocity and gravity are one step old: drawn per episode, or per step as on the robot,
+  `latency_draw`). Action latency: with probability `action_latency_p` per step the motors
+  get the previous step's targets (the robot's one-tick delay), and up to a fraction of a
+  step by the env's randomisation (`[env.randomisation]`, with the robot's domain
+  randomisation).
 - The critic also reads privileged state: forward and lateral velocity, pitch, roll, height,
   foot contacts, the tracking errors, the commanded gait's clock (sin, cos) and the heading's
   drift off its course reference (the reward's heading term): the teacher holds its heading
@@ -96,6 +99,7 @@ class PupperTrainEnv(_RslVecEnv):
         self.frames = pupper.empty_history(n, self.history)
         self.imu_lagged = np.zeros(n, dtype=bool)
         self._prev_imu = np.zeros((n, 6))
+        self._prev_targets = np.tile(robot.DEFAULT_POSE, (n, 1))  # what a delayed step applies
         self.dt = self.env.control_dt
         self.gait_match = RunningGaitMatch(n, self.dt)
         self._teacher = None
@@ -134,6 +138,7 @@ class PupperTrainEnv(_RslVecEnv):
         self.frames[ids] = pupper.empty_history(len(ids), self.history)
         self.last_u[ids] = 0.0
         self.imu_lagged[ids] = self._rng.random(len(ids)) < self.config.env.imu_latency_p
+        self._prev_targets[ids] = robot.DEFAULT_POSE  # the reset pose
         self._prev_imu[ids] = np.concatenate([self._obs["base_ang_vel"][ids], self._obs["gravity"][ids]], axis=1)
         self.gait_match.reset(ids)
 
@@ -142,6 +147,8 @@ class PupperTrainEnv(_RslVecEnv):
         per control step for every robot (the robot pushes one frame per inference)."""
         obs, n = self._obs, self.num_envs
         imu_now = np.concatenate([obs["base_ang_vel"], obs["gravity"]], axis=1)
+        if self.config.env.latency_draw == "step":
+            self.imu_lagged = self._rng.random(n) < self.config.env.imu_latency_p
         imu = np.where(self.imu_lagged[:, None], self._prev_imu, imu_now)
         self._prev_imu = imu_now
         frame = pupper.robot_frames({**obs, "base_ang_vel": imu[:, :3], "gravity": imu[:, 3:]},
@@ -199,8 +206,13 @@ class PupperTrainEnv(_RslVecEnv):
         """Apply raw actions u in (-1, 1) (N, 12); returns total reward, terminated, truncated
         and the env's info. The observation and histories advance."""
         targets = action_space.targets(u, self.gait_index(), self.lower, self.upper, self.spaces)
-        obs, _, terminated, truncated, info = self.env.step(targets)
         e = self.config.env
+        applied = targets
+        if e.action_latency_p > 0:  # the robot's one-tick delay: last step's commanded targets
+            late = self._rng.random(self.num_envs) < e.action_latency_p
+            applied = np.where(late[:, None], self._prev_targets, targets)
+            self._prev_targets = targets
+        obs, _, terminated, truncated, info = self.env.step(applied)
         feats = info["features"]
         step = info["record"]  # this step before any reset
         gait = self.gait_index()
