@@ -123,11 +123,11 @@ def learned_rollouts() -> dict:
 
 
 # the training env ---------------------------------------------------------------------------
-def _train_config(algorithm: str):
+def _train_config(algorithm: str, **env_changes):
     from gaitpref.train.config import DaggerSettings, EnvSettings, PolicySettings, PPOSettings, TrainConfig
 
     env = EnvSettings(episode_seconds=0.8, push_interval_s=0.4, omega_resample_s=0.3,
-                      velocity_bonus=2.0, gait_bonus=3.0, imu_latency_p=0.5, obs_noise=1.0)
+                      velocity_bonus=2.0, gait_bonus=3.0, imu_latency_p=0.5, obs_noise=1.0, **env_changes)
     return TrainConfig(algorithm=algorithm, num_envs=6, total_steps=6 * 8 * 2, seed=5, save_interval=1,
                        env=env, policy=PolicySettings(history=3, hidden=(16, 16), critic_hidden=(16, 16)),
                        dagger=DaggerSettings(steps_per_iteration=8, buffer_size=200, batch_size=16,
@@ -135,10 +135,10 @@ def _train_config(algorithm: str):
                        ppo=PPOSettings(num_steps_per_env=8, num_learning_epochs=1, num_mini_batches=2))
 
 
-def train_env(algorithm: str, steps: int = 60) -> dict:
+def train_env(algorithm: str, steps: int = 60, **env_changes) -> dict:
     from gaitpref.train.env import PupperTrainEnv
 
-    env = PupperTrainEnv(_train_config(algorithm))
+    env = PupperTrainEnv(_train_config(algorithm, **env_changes))
     rng = np.random.default_rng(11)
     out = {"start": dict(env.get_observations().items())}
     try:
@@ -282,6 +282,8 @@ ENTRIES: dict[str, tuple[bool, Callable[[], dict]]] = {
     "learned/dagger3": (False, learned_rollouts),
     "train_env/dagger": (True, lambda: train_env("dagger")),
     "train_env/ppo": (True, lambda: train_env("ppo")),
+    # the robot's one-tick action delay and per-step IMU-latency draws
+    "train_env/ppo_robot_latency": (True, lambda: train_env("ppo", action_latency_p=0.8, latency_draw="step")),
     "trainers": (False, trainers),
     "resume/dagger3": (False, resume_dagger3),
     "export/dagger3": (False, export_dagger3),
