@@ -32,7 +32,7 @@ SUBSTEPS = round(CONTROL_DT / PHYSICS_DT)
 
 KP = 5.0  # N m / rad, the policy JSON's kp
 KD = 0.25  # N m s / rad, the policy JSON's kd (an actuator bias term, not joint damping)
-TORQUE_LIMIT = 3.0  # N m
+TORQUE_LIMIT = 3.0  # N m: effort_max (components.xacro) and the model's forcerange
 # the published policy's action scale (rad per unit of its tanh output); each policy declares
 # its own (gaitpref.policies.action_space)
 LEGACY_ACTION_SCALE = 0.75
