@@ -9,6 +9,7 @@ from pathlib import Path
 
 from gaitpref.cli.checks import prepare_output_dir
 from gaitpref.errors import ConfigError
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -61,7 +62,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise", type=float, default=0.0, help="oracle mistake rate (pairwise orders flipped)")
     parser.add_argument("--rationality", type=float, default=None,
                         help="Bradley-Terry oracle with this rationality instead of a perfect one")
-    parser.add_argument("--seconds", type=float, default=10.0, help="rollout length")
+    parser.add_argument("--seconds", type=float, default=ROLLOUT_SECONDS, help="rollout length")
     parser.add_argument("--jobs", type=int, default=None,
                         help="parallel worker processes on this machine (default 1: this process); "
                              "with --ray alone, the local cluster's CPUs")

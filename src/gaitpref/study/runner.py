@@ -19,6 +19,7 @@ from pathlib import Path
 
 from gaitpref.errors import ConfigError
 from gaitpref.study.tasks import StudyTask
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 METHODS = ("lgpl", "lgpl-refine", "pl", "l2r", "lpl", "top1")
 DEFAULT_METHODS = ("lgpl", "pl", "l2r", "lpl", "top1")
@@ -35,7 +36,7 @@ class StudyConfig:
     backend: str = "offline"
     noise: float = 0.0  # oracle mistake rate: fraction of pairwise orders flipped
     rationality: float | None = None  # Bradley-Terry oracle instead, with this coefficient
-    seconds: float = 10.0
+    seconds: float = ROLLOUT_SECONDS
     k: int = 50
     jobs: int = 1
     policy: str = "controller"  # what rolls the candidates and the deployed omegas out
