@@ -38,29 +38,38 @@ def ours(batch: int, seconds: float) -> float:
     return rate
 
 
-def ours_and_raw(batch: int, n_steps: int) -> tuple[float, float]:
-    """Control steps/s of the env with the controller over `n_steps` steps, and of raw
-    mujoco.rollout replaying the controls those steps sent, from the same start, in one call."""
+def ours_and_raw(batch: int, n_steps: int, chunks: int = 8) -> tuple[float, float, float]:
+    """Control steps/s of the env with the controller, and of raw mujoco.rollout replaying the
+    controls those steps sent (from the same start, one call per chunk of `n_steps`), over
+    `chunks` alternating chunks; and the median of the chunks' ratios, which a machine whose
+    load changes from second to second moves least."""
     import mujoco
     from mujoco import rollout as mj_rollout
 
     env, step, obs = _controller_env(batch)
-    start_state, controls = env.state.copy(), []
+    controls: list[np.ndarray] = []
     physics_step = env.physics.step
     env.physics.step = lambda control: (controls.append(control.copy()), physics_step(control))[1]
-    t0 = time.perf_counter()
-    for _ in range(n_steps):
-        obs = step(obs)
-    ours_rate = batch * n_steps / (time.perf_counter() - t0)
-    models, nthread = env.models, env.physics.nthread
-    env.close()
-    control = np.concatenate(controls, axis=1)
-    datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
-    with mj_rollout.Rollout(nthread=nthread) as runner:
-        t0 = time.perf_counter()
-        runner.rollout(models, datas, start_state, control, nstep=control.shape[1])
-        raw_rate = batch * n_steps / (time.perf_counter() - t0)
-    return ours_rate, raw_rate
+    datas = [mujoco.MjData(env.model) for _ in range(env.physics.nthread)]
+    ours_s = raw_s = 0.0
+    ratios = []
+    try:
+        with mj_rollout.Rollout(nthread=env.physics.nthread) as runner:
+            for _ in range(chunks):
+                start_state, controls[:] = env.state.copy(), []
+                t0 = time.perf_counter()
+                for _ in range(n_steps):
+                    obs = step(obs)
+                t1 = time.perf_counter()
+                control = np.concatenate(controls, axis=1)
+                runner.rollout(env.models, datas, start_state, control, nstep=control.shape[1])
+                t2 = time.perf_counter()
+                ours_s, raw_s = ours_s + t1 - t0, raw_s + t2 - t1
+                ratios.append((t2 - t1) / (t1 - t0))
+    finally:
+        env.close()
+    steps = batch * n_steps * chunks
+    return steps / ours_s, steps / raw_s, float(np.median(ratios))
 
 
 def ant(num_envs: int, seconds: float) -> float:
@@ -91,13 +100,13 @@ def main(argv: list[str] | None = None) -> int:
     for batch in (1, 64, 256):
         figures[batch] = ours(batch, args.seconds)
         print(f"pupper batch={batch:<4d} control_steps_per_s={figures[batch]:.0f}", flush=True)
-    n_steps = max(10, int(figures[256] * args.seconds / 256))
-    with_controller, raw = ours_and_raw(256, n_steps)
-    print(f"pupper batch=256 over {n_steps} steps: env+controller control_steps_per_s={with_controller:.0f} "
-          f"raw mujoco.rollout of the same controls steps_per_s={raw:.0f} raw_ratio={with_controller / raw:.2f}",
-          flush=True)
+    n_steps = max(25, int(figures[256] * args.seconds / 256 / 8))
+    with_controller, raw, ratio = ours_and_raw(256, n_steps)
+    print(f"pupper batch=256, 8 chunks of {n_steps} steps: env+controller control_steps_per_s={with_controller:.0f} "
+          f"raw mujoco.rollout of the same controls steps_per_s={raw:.0f} raw_ratio={ratio:.2f} "
+          f"(median of the chunks)", flush=True)
     ant_rate = ant(16, args.seconds)
     print(f"gymnasium Ant-v5 SyncVectorEnv(16) steps_per_s={ant_rate:.0f}", flush=True)
     print(f"env_steps_per_s={figures[256]:.0f} ant_ratio={figures[256] / ant_rate:.2f} "
-          f"raw_ratio={with_controller / raw:.2f}")
+          f"raw_ratio={ratio:.2f}")
     return 0
