@@ -16,7 +16,15 @@ rollouts (median; a fall on any counts) and every generation is scored on the sa
 contract test's verdict, not one noisy draw. One seed's draws missed falls that other seeds
 showed (pace, v = +0.5: none in seed 0's ten, one in each block of five seeds 0-14). Prints the best setting per
 generation; --out writes it as JSON ControllerConfig overrides
-(tuple fields with only this gait's entry changed)."""
+(tuple fields with only this gait's entry changed).
+
+With --robot-latency P the candidates run as the DAgger teacher runs for the robot
+(tools/teacher_latency.py: the training env at 52 Hz, each gait's action space, the board's
+soft limits, a one-tick action delay with probability P at every step, the IMU a step old with
+p = 0.5; one seed, `--seeds`' first), scored against the learned policy's acceptance: a fall
+costs 10, and each cell's agreement under 0.88, margin under 0.15, velocity and pitch errors
+over 0.04 cost their shortfall in units of 0.03. This is how
+src/gaitpref/train/teachers/robot_latency.json was made (see its README)."""
 
 from __future__ import annotations
 
@@ -126,6 +134,20 @@ def score(configs: list[ControllerConfig], gait: str, reps: int, seed: int, medi
     return out
 
 
+def latency_deficit(cell: dict | None) -> float:
+    """A cell of tools/teacher_latency.run against the learned policy's acceptance."""
+    if cell is None:
+        return 10.0
+    return (max(0.0, 0.88 - cell["agreement"]) + max(0.0, 0.15 - cell["margin"])
+            + max(0.0, cell["vel_err"] - 0.04) + max(0.0, cell["pitch_err"] - 0.04)) / 0.03
+
+
+def latency_score(configs: list[ControllerConfig], gait: str, seed: int, probability: float) -> list[float]:
+    from teacher_latency import run
+
+    return [float(sum(map(latency_deficit, cells))) for cells in run(configs, (gait,), seed, probability)]
+
+
 def main() -> int:
     import cma
 
@@ -140,6 +162,8 @@ def main() -> int:
     ap.add_argument("--seeds", default="0", help="with --median: comma list of seeds, each scored")
     ap.add_argument("--start", help="JSON ControllerConfig overrides to start from")
     ap.add_argument("--out")
+    ap.add_argument("--robot-latency", type=float, metavar="P",
+                    help="score as the DAgger teacher for the robot, with a one-tick action delay of probability P")
     args = ap.parse_args()
     overrides = json.load(open(args.start)) if args.start else {}
     base = ControllerConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
@@ -152,6 +176,8 @@ def main() -> int:
     fixed = [int(x) for x in args.seeds.split(",")]
 
     def scored(configs: list[ControllerConfig], gen: int) -> list[float]:
+        if args.robot_latency is not None:
+            return latency_score(configs, args.gait, fixed[0], args.robot_latency)
         if not args.median:
             return score(configs, args.gait, args.reps, gen + 1)
         per_seed = [score(configs, args.gait, args.reps, seed, True) for seed in fixed]

@@ -201,6 +201,32 @@ def test_a_per_step_latency_draw_lags_the_imu_at_some_steps_and_not_others(tiny_
         env.close()
 
 
+def test_a_named_teacher_gives_its_files_settings_and_an_unknown_one_is_refused(tiny_config):
+    """[dagger] teacher = NAME: the env's teacher runs gaitpref/train/teachers/NAME.json's
+    controller settings (the rest the defaults); a name with no file stops the run up front."""
+    import dataclasses
+    import json
+
+    from gaitpref.errors import ConfigError
+    from gaitpref.policies.controller import ControllerConfig
+    from gaitpref.train.config import TEACHERS_DIR, DaggerSettings
+
+    cfg = tiny_config.replace(dagger=dataclasses.replace(tiny_config.dagger, teacher="robot_latency"))
+    env = PupperTrainEnv(cfg.validate())
+    try:
+        env.teacher_targets()
+        got = env._teacher.config
+    finally:
+        env.close()
+    overrides = json.loads((TEACHERS_DIR / "robot_latency.json").read_text())
+    for name, value in overrides.items():
+        assert getattr(got, name) == tuple(value)
+    assert got.height == ControllerConfig().height
+    assert got != ControllerConfig()
+    with pytest.raises(ConfigError, match="robot_latency"):
+        tiny_config.replace(dagger=DaggerSettings(teacher="no_such_teacher")).validate()
+
+
 def test_a_resumed_run_logs_each_iteration_once_with_the_harness_figures(tiny_config, tmp_path):
     """log.jsonl: a line per iteration, the robot harness's contract figures every
     eval_interval iterations; lines written after the checkpoint a run resumes from are

@@ -107,6 +107,10 @@ class DaggerSettings:
     # set from their settled samples and fitting starts: the start-up second alone gives
     # spreads 1.1-1.8x narrower than walking does
     normalise_after_iterations: int = 4
+    # the gait controller's settings for the teacher: "" its defaults, or the name of a file
+    # of ControllerConfig overrides in gaitpref/train/teachers/ (`teacher_config`), e.g.
+    # "robot_latency": tuned to hold its gaits through the robot's one-tick action delay
+    teacher: str = ""
 
 
 @dataclass(frozen=True)
@@ -194,6 +198,7 @@ class TrainConfig:
             raise ConfigError(f"dagger.mixing must be step or robot, got {d.mixing!r}")
         if d.store_every < 1 or d.normalise_after_iterations < 0:
             raise ConfigError("dagger: store_every must be >= 1 and normalise_after_iterations >= 0")
+        teacher_config(d.teacher)  # an unknown teacher is refused before any training
         if not 0 < d.learning_rate_end <= d.learning_rate:
             raise ConfigError(f"dagger: learning_rate_end must be in (0, learning_rate], got {d.learning_rate_end}")
         return self
@@ -271,3 +276,30 @@ def _coerce(value: Any, default: Any, key: str) -> Any:
         except (TypeError, ValueError):
             raise ConfigError(f"config key {key!r} must be a list of numbers") from None
     return value
+
+
+TEACHERS_DIR = Path(__file__).with_name("teachers")
+
+
+def teacher_names() -> list[str]:
+    return sorted(p.stem for p in TEACHERS_DIR.glob("*.json"))
+
+
+def teacher_config(name: str):
+    """The gait controller's settings for the DAgger teacher `name` ("": the defaults): its
+    file's ControllerConfig overrides (each a number or a (trot, pace, bound) list)."""
+    import json
+
+    from gaitpref.policies.controller import ControllerConfig
+
+    if not name:
+        return ControllerConfig()
+    if name not in teacher_names():
+        raise ConfigError(f"dagger.teacher {name!r} unknown; expected one of {', '.join(teacher_names())} or \"\"")
+    overrides = json.loads((TEACHERS_DIR / f"{name}.json").read_text())
+    fields = {f.name for f in dataclasses.fields(ControllerConfig)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ConfigError(f"teacher {name!r}: unknown controller setting {unknown[0]!r}")
+    return dataclasses.replace(ControllerConfig(), **{k: tuple(v) if isinstance(v, list) else v
+                                                      for k, v in overrides.items()})

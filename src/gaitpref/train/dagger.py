@@ -170,7 +170,8 @@ class DaggerTrainer(RunCheckpoints):
 
     def meta(self) -> dict:
         return {"algorithm": "dagger", "train_steps": self.steps, "train_wall_s": round(self.wall_s, 1),
-                "train_command": self.command, "teacher": "gaitpref.policies.controller.GaitController"}
+                "train_command": self.command, "teacher": "gaitpref.policies.controller.GaitController",
+                "teacher_settings": self.config.dagger.teacher or "defaults"}
 
     def save(self, path: Path, with_state: bool = True) -> None:
         state = None

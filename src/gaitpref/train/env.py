@@ -190,8 +190,9 @@ class PupperTrainEnv(_RslVecEnv):
         """The gait controller's joint targets for the current state and omega."""
         if self._teacher is None:
             from gaitpref.policies.controller import GaitController
+            from gaitpref.train.config import teacher_config
 
-            self._teacher = GaitController(control_dt=self.dt)
+            self._teacher = GaitController(teacher_config(self.config.dagger.teacher), control_dt=self.dt)
         return self._teacher.act(self._obs, self.omega)
 
     def gait_index(self) -> np.ndarray:
