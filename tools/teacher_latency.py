@@ -19,6 +19,7 @@ import numpy as np
 
 from gaitpref.policies.controller import ControllerConfig, GaitController
 from gaitpref.policies.pupper import gait_index
+from gaitpref.robot import model as robot
 from gaitpref.sim.vec_env import Randomisation
 from gaitpref.task.gaits import gait_margin, gait_match
 from gaitpref.task.omega import GAITS
@@ -28,9 +29,11 @@ from gaitpref.train.evaluate import grid_omegas
 
 
 class GroupedController:
-    """One GaitController per config over consecutive slices of the batch."""
+    """One GaitController per config over consecutive slices of the batch (`group` robots each)."""
 
-    def __init__(self, configs: list[ControllerConfig], group: int, control_dt: float):
+    name = "grouped"
+
+    def __init__(self, configs: list[ControllerConfig], group: int, control_dt: float = robot.CONTROL_DT):
         self.controllers = [GaitController(c, control_dt=control_dt) for c in configs]
         self.group = group
 

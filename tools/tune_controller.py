@@ -38,9 +38,10 @@ import numpy as np
 
 from gaitpref.policies.contract import (GRIDS, MIN_MARGIN, PITCH_TOLERANCE, grid_omegas, seed_statistic,
                                        velocity_tolerance)
-from gaitpref.policies.controller import ControllerConfig, GaitController
+from gaitpref.policies.controller import ControllerConfig
 from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 from gaitpref.task.omega import GAITS, Omega
+from teacher_latency import GroupedController  # tools/, the script's own folder
 
 MARGIN = 0.04  # issue 11 asks for 0.03; a little more so the verdict holds on other seeds
 YAW_LIMIT = 0.015
@@ -53,23 +54,6 @@ SCALE_FLOOR = {"swing_overshoot": 0.3, "swing_overshoot_backward": 0.3, "stance_
                "velocity_feedforward": 0.2, "yaw_torque_gain": 0.3, "crouch_at_max_pitch": 0.01,
                "crouch_at_max_nose_down": 0.01, "pitch_wave": 0.02, "rear_push": 0.3,
                "drive_force_nose_down": 5.0, "foot_offset_x": 0.01}
-
-
-class GroupedController:
-    """One GaitController per candidate over consecutive slices of a batch."""
-
-    name = "grouped"
-
-    def __init__(self, configs: list[ControllerConfig], group_size: int):
-        self.controllers = [GaitController(c) for c in configs]
-        self.size = group_size
-
-    def act(self, observation, omega):
-        out = []
-        for i, ctrl in enumerate(self.controllers):
-            sl = slice(i * self.size, (i + 1) * self.size)
-            out.append(ctrl.act({k: v[sl] for k, v in observation.items()}, omega[sl]))
-        return np.concatenate(out)
 
 
 def cells(gait: str) -> list[tuple[Omega, bool]]:
