@@ -123,7 +123,7 @@ def learned_rollouts() -> dict:
 
 
 # the training env ---------------------------------------------------------------------------
-def _train_config(algorithm: str, **env_changes):
+def _train_config(algorithm: str, teacher: str = "", **env_changes):
     from gaitpref.train.config import DaggerSettings, EnvSettings, PolicySettings, PPOSettings, TrainConfig
 
     env = EnvSettings(episode_seconds=0.8, push_interval_s=0.4, omega_resample_s=0.3,
@@ -131,14 +131,15 @@ def _train_config(algorithm: str, **env_changes):
     return TrainConfig(algorithm=algorithm, num_envs=6, total_steps=6 * 8 * 2, seed=5, save_interval=1,
                        env=env, policy=PolicySettings(history=3, hidden=(16, 16), critic_hidden=(16, 16)),
                        dagger=DaggerSettings(steps_per_iteration=8, buffer_size=200, batch_size=16,
-                                             normalise_after_iterations=1, beta_start=0.5, beta_end=0.5),
+                                             normalise_after_iterations=1, beta_start=0.5, beta_end=0.5,
+                                             teacher=teacher),
                        ppo=PPOSettings(num_steps_per_env=8, num_learning_epochs=1, num_mini_batches=2))
 
 
-def train_env(algorithm: str, steps: int = 60, **env_changes) -> dict:
+def train_env(algorithm: str, steps: int = 60, teacher: str = "", **env_changes) -> dict:
     from gaitpref.train.env import PupperTrainEnv
 
-    env = PupperTrainEnv(_train_config(algorithm, **env_changes))
+    env = PupperTrainEnv(_train_config(algorithm, teacher, **env_changes))
     rng = np.random.default_rng(11)
     out = {"start": dict(env.get_observations().items())}
     try:
@@ -282,6 +283,9 @@ ENTRIES: dict[str, tuple[bool, Callable[[], dict]]] = {
     "learned/dagger3": (False, learned_rollouts),
     "train_env/dagger": (True, lambda: train_env("dagger")),
     "train_env/ppo": (True, lambda: train_env("ppo")),
+    # the DAgger teacher tuned for the robot's latency, under that latency
+    "train_env/dagger_robot_latency": (False, lambda: train_env("dagger", teacher="robot_latency",
+                                                                action_latency_p=0.8, latency_draw="step")),
     # the robot's one-tick action delay and per-step IMU-latency draws
     "train_env/ppo_robot_latency": (True, lambda: train_env("ppo", action_latency_p=0.8, latency_draw="step")),
     "trainers": (False, trainers),
