@@ -68,14 +68,20 @@ def read_text(path: Path | str, what: str, error: Callable[[str], Exception] = C
         raise error(f"cannot read {what} {path}: it is not UTF-8 text (byte {exc.start})") from None
 
 
-def load_toml(path: Path | str, what: str) -> dict[str, Any]:
-    text = read_text(path, what)
+def load_toml(path: Path | str, what: str, error: Callable[[str], Exception] = ConfigError
+              ) -> dict[str, Any]:
+    return parse_toml(read_text(path, what, error), path, what, error)
+
+
+def parse_toml(text: str, path, what: str, error: Callable[[str], Exception] = ConfigError
+               ) -> dict[str, Any]:
+    """The TOML document `text`, read from `path` (a name for messages)."""
     try:
-        return _shallow(tomllib.loads(text), path, what, ConfigError)
+        return _shallow(tomllib.loads(text), path, what, error)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"cannot read {what} {path}: it is not valid TOML ({exc})") from None
+        raise error(f"cannot read {what} {path}: it is not valid TOML ({exc})") from None
     except RecursionError:
-        raise ConfigError(f"cannot read {what} {path}: it is nested too deeply") from None
+        raise error(f"cannot read {what} {path}: it is nested too deeply") from None
 
 
 def load_json(path: Path | str, what: str, error: Callable[[str], Exception] = ConfigError,

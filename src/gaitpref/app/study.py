@@ -16,6 +16,7 @@ study.toml:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import random
 import secrets
@@ -30,6 +31,7 @@ from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RankingRequest
                                    TrialRequest)
 from gaitpref.app.server import App, ApiError, static_dir
 from gaitpref.app.store import StoreConflict
+from gaitpref.config import coerce_table, section
 from gaitpref.errors import ConfigError
 from gaitpref.files import load_toml
 from gaitpref.task.omega import Omega
@@ -43,25 +45,19 @@ class StudyConfig:
     n: int = 4
     tasks: tuple[str, ...] = ()
 
+    def validate(self, source: str) -> "StudyConfig":
+        if not N_MIN <= self.n <= N_MAX:
+            raise ConfigError(f"{source}: n must be an integer from {N_MIN} to {N_MAX}, got {self.n!r}")
+        if not all(t.strip() for t in self.tasks):
+            raise ConfigError(f"{source}: tasks must be a list of non-empty strings")
+        return self
+
 
 def load_study(path: Path) -> StudyConfig:
-    raw = load_toml(path, "the study file")
-    table = raw.get("study", {})
-    if not isinstance(table, dict):
-        raise ConfigError(f"{path}: [study] must be a table")
-    unknown = set(table) - {"title", "n", "tasks"}
-    if unknown:
-        raise ConfigError(f"{path}: unknown [study] keys: {', '.join(sorted(unknown))}")
-    n = table.get("n", 4)
-    if isinstance(n, bool) or not isinstance(n, int) or not N_MIN <= n <= N_MAX:
-        raise ConfigError(f"{path}: n must be an integer from {N_MIN} to {N_MAX}, got {n!r}")
-    tasks = table.get("tasks", [])
-    if not isinstance(tasks, list) or not all(isinstance(t, str) and t.strip() for t in tasks):
-        raise ConfigError(f"{path}: tasks must be a list of non-empty strings")
-    title = table.get("title", StudyConfig.title)
-    if not isinstance(title, str):
-        raise ConfigError(f"{path}: title must be a string")
-    return StudyConfig(title=title, n=n, tasks=tuple(t.strip() for t in tasks))
+    source = str(path)
+    table = section(load_toml(path, "the study file"), "study", source)
+    config = StudyConfig(**coerce_table(StudyConfig, table, source, "study")).validate(source)
+    return dataclasses.replace(config, tasks=tuple(t.strip() for t in config.tasks))
 
 
 class Study:

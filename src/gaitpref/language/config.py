@@ -6,17 +6,18 @@ import dataclasses
 import math
 import os
 import re
-from dataclasses import dataclass, fields
+import typing
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from gaitpref.config import coerce, coerce_table, section
 from gaitpref.errors import ConfigError
+from gaitpref.files import load_toml
 
 BACKENDS = ("offline", "openai", "random")
 CONFIG_FILE = "gaitpref.toml"
 CACHE_ENV = "GAITPREF_LLM_CACHE"
-_OFF = {"off", "0", "false", "no"}
-_ON = {"on", "1", "true", "yes"}
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,9 @@ class LanguageConfig:
     examples: str = "similar"  # "similar" (nearest by embedding) or "fixed" (a spread subset)
 
     def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> "LanguageConfig":
         if self.backend not in BACKENDS:
             raise ConfigError(f"backend {self.backend!r} is not one of {', '.join(BACKENDS)}")
         if self.examples not in ("similar", "fixed"):
@@ -53,6 +57,7 @@ class LanguageConfig:
             raise ConfigError(f"max_retries must be in [0, 10], got {self.max_retries}")
         if not 0 <= self.n_examples <= 50:
             raise ConfigError(f"n_examples must be in [0, 50], got {self.n_examples}")
+        return self
 
     def replace(self, **changes: Any) -> "LanguageConfig":
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
@@ -99,7 +104,6 @@ def split_credentials(url: str) -> tuple[str, str | None]:
     return urlunsplit(parts._replace(netloc=host)), unquote(user) + sep + unquote(password)
 
 
-_TYPES = {f.name: f.type for f in fields(LanguageConfig)}
 ENV_VARS = {
     "GAITPREF_LLM_BACKEND": "backend",
     "GAITPREF_LLM_BASE_URL": "base_url",
@@ -112,44 +116,10 @@ ENV_VARS = {
 }
 
 
-def _coerce(name: str, value: Any, source: str) -> Any:
-    kind = _TYPES[name]
-    try:
-        if kind == "bool":
-            if isinstance(value, bool):
-                return value
-            text = str(value).strip().lower()
-            if text in _OFF:
-                return False
-            if text in _ON:
-                return True
-            raise ValueError("expected on/off")
-        if kind == "int":
-            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
-                raise ValueError("expected an integer")
-            return int(value)
-        if kind == "float":
-            if isinstance(value, bool):
-                raise ValueError("expected a number")
-            return float(value)
-        if not isinstance(value, str):
-            raise ValueError("expected a string")
-        return value
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{source}: {name}={value!r}: {exc}") from None
-
-
 def read_file(path: Path) -> dict[str, Any]:
-    from gaitpref.files import load_toml
-
-    doc = load_toml(path, "config file")
-    table = doc.get("language", {})
-    if not isinstance(table, dict):
-        raise ConfigError(f"{path}: [language] must be a table")
-    unknown = sorted(set(table) - set(_TYPES))
-    if unknown:
-        raise ConfigError(f"{path}: unknown [language] keys: {', '.join(unknown)}")
-    return {k: _coerce(k, v, str(path)) for k, v in table.items()}
+    """The [language] table of a gaitpref.toml, its values coerced (unknown keys refused)."""
+    table = section(load_toml(path, "config file"), "language", str(path))
+    return coerce_table(LanguageConfig, table, str(path), "language")
 
 
 def load_config(path: str | Path | None = None, env: Mapping[str, str] | None = None,
@@ -161,12 +131,13 @@ def load_config(path: str | Path | None = None, env: Mapping[str, str] | None = 
     file = Path(path) if path is not None else Path.cwd() / CONFIG_FILE
     if path is not None or file.is_file():
         values.update(read_file(file))
+    hints = typing.get_type_hints(LanguageConfig)
     for var, name in ENV_VARS.items():
         if env.get(var, "").strip():
-            values[name] = _coerce(name, env[var].strip(), f"${var}")
+            values[name] = coerce(env[var].strip(), hints[name], name, f"${var}")
     for name, value in overrides.items():
-        if name not in _TYPES:
+        if name not in hints:
             raise ConfigError(f"unknown language option {name!r}")
         if value is not None:
-            values[name] = _coerce(name, value, "option")
+            values[name] = coerce(value, hints[name], name, "option")
     return LanguageConfig(**values)

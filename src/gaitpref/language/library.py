@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -14,6 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from gaitpref.errors import OmegaError
+from gaitpref.files import parse_toml, read_bytes
 from gaitpref.language.cache import atomic_write_bytes, cache_dir
 from gaitpref.language.errors import LanguageError
 from gaitpref.task.omega import GAITS, Omega
@@ -118,11 +118,14 @@ def _parse_entry(i: int, raw: object) -> Behaviour:
     return Behaviour(desc.strip(), omega, str(raw["rationale"]).strip(), tuple(tags))
 
 
-def parse_library(data: bytes, *, min_entries: int = MIN_ENTRIES) -> Library:
+def parse_library(data: bytes, *, min_entries: int = MIN_ENTRIES,
+                  source: str = "(shipped)") -> Library:
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise LanguageError(f"behaviour library is not valid TOML: {exc}") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise LanguageError(f"cannot read behaviour library {source}: it is not UTF-8 text "
+                            f"(byte {exc.start})") from None
+    doc = parse_toml(text, source, "behaviour library", LanguageError)
     raw = doc.get("behaviour", [])
     entries = tuple(_parse_entry(i, r) for i, r in enumerate(raw))
     if len(entries) < min_entries:
@@ -150,11 +153,7 @@ def load_library(path: str | Path | None = None) -> Library:
     """The shipped library (cached per process), or one from a path."""
     global _default
     if path is not None:
-        try:
-            data = Path(path).read_bytes()
-        except OSError as exc:
-            raise LanguageError(f"cannot read behaviour library {path}: {exc}") from None
-        return parse_library(data)
+        return parse_library(read_bytes(path, "behaviour library", LanguageError), source=str(path))
     if _default is None:
         _default = parse_library(default_library_bytes())
     return _default

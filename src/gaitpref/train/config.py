@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gaitpref.config import build
 from gaitpref.errors import ConfigError
+from gaitpref.files import load_toml
 from gaitpref.robot import model as robot_model
 from gaitpref.sim.vec_env import Randomisation
 
@@ -143,14 +145,12 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
-        return _build(cls(), data, "")
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> "TrainConfig":
+        return build(cls(), data, source)
 
     @classmethod
     def from_toml(cls, path: Path | str) -> "TrainConfig":
-        from gaitpref.files import load_toml
-
-        return cls.from_dict(load_toml(path, "config file"))
+        return cls.from_dict(load_toml(path, "config file"), str(path))
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -214,50 +214,3 @@ def _check_numbers(config, where: str) -> None:
             raise ConfigError(f"config key {key!r} must be positive, got {value!r}")
         if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0:
             raise ConfigError(f"config key {key!r} must not be negative, got {value!r}")
-
-
-def _build(defaults, data: Any, where: str):
-    """`defaults` (a dataclass instance) with the fields `data` sets; sections nest."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"config section [{where or 'top'}] must be a table")
-    fields = {f.name for f in dataclasses.fields(defaults)}
-    unknown = sorted(set(data) - fields)
-    if unknown:
-        raise ConfigError(f"unknown config key {(where + '.' if where else '') + unknown[0]!r}")
-    values = {}
-    for name, value in data.items():
-        default = getattr(defaults, name)
-        key = f"{where}.{name}" if where else name
-        if dataclasses.is_dataclass(default):
-            values[name] = _build(default, value, key)
-        else:
-            values[name] = _coerce(value, default, key)
-    return dataclasses.replace(defaults, **values)
-
-
-def _coerce(value: Any, default: Any, key: str) -> Any:
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"config key {key!r} must be true or false")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"config key {key!r} must be an integer")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"config key {key!r} must be a number")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"config key {key!r} must be a string")
-        return value
-    if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)) or (default and len(value) != len(default) and key.endswith(("range", "odds"))):
-            raise ConfigError(f"config key {key!r} must be a list like {list(default)}")
-        kind = type(default[0]) if default else float
-        try:
-            return tuple(kind(v) for v in value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"config key {key!r} must be a list of numbers") from None
-    return value
