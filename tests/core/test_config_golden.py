@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitpref.app.study import load_study
+from gaitpref.app.user_study import load_user_study
 from gaitpref.files import load_json
 from gaitpref.language.config import load_config
 from gaitpref.language.library import load_library
@@ -154,7 +154,7 @@ def resolve(tmp: Path) -> dict:
     for key, env in LANGUAGE_ENV.items():
         bad[f"language/env_{key}"] = _outcome(lambda: load_config(file("l.toml", ""), env=env))
     for key, text in STUDY_BAD.items():
-        bad[f"study/{key}"] = _outcome(lambda: load_study(file("s.toml", text)))
+        bad[f"study/{key}"] = _outcome(lambda: load_user_study(file("s.toml", text)))
     for key, text in TASKS_BAD.items():
         bad[f"tasks/{key}"] = _outcome(lambda: _tasks(load_tasks(file("k.toml", text))))
     for key, text in LIBRARY_BAD.items():

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Iterator, Sequence
 
 from gaitpref.errors import ConfigError
+from gaitpref.task.omega import Omega
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS sessions (
@@ -131,7 +132,7 @@ class NameTaken(StoreConflict):
 @dataclass(frozen=True)
 class NewCandidate:
     id: str
-    omega: list[float]
+    omega: Omega | list[float]
     rationale: str
     rollout: str
     summary: dict
@@ -139,14 +140,37 @@ class NewCandidate:
 
 @dataclass(frozen=True)
 class NewResult:
-    omega: list[float]
-    omega_deployed: list[float]
+    omega: Omega | list[float]
+    omega_deployed: Omega | list[float]
     uncertainty: dict
     loss: float
     accuracy: float | None
     rollout: str
     summary: dict
     gait_probabilities: dict | None = None
+
+
+Record = dict  # a row by column name, its JSON columns decoded (see decode)
+
+# Columns that hold JSON text: omegas (lists of COMPONENTS) are read as Omega, the rest as the
+# lists and dicts they were written from.
+OMEGA_COLUMNS = frozenset({"omega", "omega_deployed", "l2r_omega", "l2rf_omega"})
+JSON_COLUMNS = frozenset({"understanding", "summary", "ranking", "uncertainty",
+                          "gait_probabilities", "set_order", "l2r_summary", "l2rf_summary",
+                          "final_order", "ratings"})
+
+
+def decode(row: sqlite3.Row) -> Record:
+    """A row as a dict, JSON columns decoded and NULL kept as None."""
+    record = {}
+    for key in row.keys():
+        value = row[key]
+        if value is not None and key in OMEGA_COLUMNS:
+            value = Omega.from_sequence(json.loads(value))
+        elif value is not None and key in JSON_COLUMNS:
+            value = json.loads(value)
+        record[key] = value
+    return record
 
 
 SQLITE_HEADER = b"SQLite format 3\x00"  # the first 16 bytes of every database file
@@ -237,11 +261,15 @@ class Store:
         else:
             conn.execute("COMMIT")
 
-    def _one(self, sql: str, args: Sequence = ()) -> sqlite3.Row | None:
-        return self._conn().execute(sql, args).fetchone()
+    def _one(self, sql: str, args: Sequence = ()) -> Record | None:
+        row = self._conn().execute(sql, args).fetchone()
+        return None if row is None else decode(row)
 
-    def _all(self, sql: str, args: Sequence = ()) -> list[sqlite3.Row]:
-        return self._conn().execute(sql, args).fetchall()
+    def _all(self, sql: str, args: Sequence = ()) -> list[Record]:
+        return [decode(row) for row in self._conn().execute(sql, args).fetchall()]
+
+    def _column(self, sql: str, args: Sequence = ()) -> list:
+        return [row[0] for row in self._conn().execute(sql, args).fetchall()]
 
     # sessions and rounds --------------------------------------------------------------------
     def create_session(self, session_id: str, description: str, n: int, backend: str,
@@ -269,25 +297,25 @@ class Store:
                 raise StoreConflict(f"round {round_} of session {session_id} exists already")
             _insert_round(db, session_id, round_, source, candidates)
 
-    def sessions_without_rounds(self) -> list[sqlite3.Row]:
+    def sessions_without_rounds(self) -> list[Record]:
         """Sessions whose first round a stop cut off (created, never simulated)."""
         return self._all("SELECT s.* FROM sessions s WHERE NOT EXISTS "
                          "(SELECT 1 FROM rounds r WHERE r.session_id = s.id) ORDER BY s.created")
 
     def count_sessions(self) -> int:
-        return int(self._one("SELECT COUNT(*) FROM sessions")[0])
+        return int(self._column("SELECT COUNT(*) FROM sessions")[0])
 
-    def session(self, session_id: str) -> sqlite3.Row | None:
+    def session(self, session_id: str) -> Record | None:
         return self._one("SELECT * FROM sessions WHERE id = ?", (session_id,))
 
     def latest_round(self, session_id: str) -> int:
-        row = self._one("SELECT MAX(round) FROM rounds WHERE session_id = ?", (session_id,))
-        return int(row[0] or 0)
+        return int(self._column("SELECT MAX(round) FROM rounds WHERE session_id = ?",
+                                (session_id,))[0] or 0)
 
-    def rounds(self, session_id: str) -> list[sqlite3.Row]:
+    def rounds(self, session_id: str) -> list[Record]:
         return self._all("SELECT * FROM rounds WHERE session_id = ? ORDER BY round", (session_id,))
 
-    def candidates(self, session_id: str, round_: int) -> list[sqlite3.Row]:
+    def candidates(self, session_id: str, round_: int) -> list[Record]:
         return self._all("SELECT * FROM candidates WHERE session_id = ? AND round = ? ORDER BY idx",
                          (session_id, round_))
 
@@ -320,25 +348,25 @@ class Store:
                         None if result.gait_probabilities is None
                         else dumps(result.gait_probabilities)))
 
-    def rankings(self, session_id: str, round_: int) -> list[sqlite3.Row]:
+    def rankings(self, session_id: str, round_: int) -> list[Record]:
         return self._all("SELECT * FROM rankings WHERE session_id = ? AND round = ? ORDER BY id",
                          (session_id, round_))
 
-    def latest_ranking(self, session_id: str, round_: int) -> sqlite3.Row | None:
+    def latest_ranking(self, session_id: str, round_: int) -> Record | None:
         return self._one("SELECT * FROM rankings WHERE session_id = ? AND round = ? "
                          "ORDER BY id DESC LIMIT 1", (session_id, round_))
 
-    def pending_rankings(self) -> list[sqlite3.Row]:
+    def pending_rankings(self) -> list[Record]:
         """The latest ranking of each round that has no result: a fit cut off by a stop."""
         return self._all(
             "SELECT k.* FROM rankings k LEFT JOIN results r ON r.ranking_id = k.id "
             "WHERE r.id IS NULL AND k.id = (SELECT MAX(id) FROM rankings "
             "WHERE session_id = k.session_id AND round = k.round) ORDER BY k.id")
 
-    def result_for(self, ranking_id: int) -> sqlite3.Row | None:
+    def result_for(self, ranking_id: int) -> Record | None:
         return self._one("SELECT * FROM results WHERE ranking_id = ?", (ranking_id,))
 
-    def latest_result(self, session_id: str) -> sqlite3.Row | None:
+    def latest_result(self, session_id: str) -> Record | None:
         return self._one("SELECT * FROM results WHERE session_id = ? ORDER BY round DESC, id DESC "
                          "LIMIT 1", (session_id,))
 
@@ -360,20 +388,19 @@ class Store:
         with self._tx() as db:
             return db.execute("DELETE FROM behaviours WHERE id = ?", (behaviour_id,)).rowcount == 1
 
-    def behaviours(self) -> list[sqlite3.Row]:
+    def behaviours(self) -> list[Record]:
         return self._all(_BEHAVIOUR + "ORDER BY b.created DESC, b.rowid DESC")
 
     def behaviour_ids_of(self, session_id: str) -> list[str]:
         """The library entries saved from a session (whoever holds its id may change them)."""
-        return [r[0] for r in self._all("SELECT id FROM behaviours WHERE session_id = ?",
-                                        (session_id,))]
+        return self._column("SELECT id FROM behaviours WHERE session_id = ?", (session_id,))
 
-    def behaviour(self, behaviour_id: str) -> sqlite3.Row | None:
+    def behaviour(self, behaviour_id: str) -> Record | None:
         return self._one(_BEHAVIOUR + "WHERE b.id = ?", (behaviour_id,))
 
     # the user study ---------------------------------------------------------------------------
     def add_trial(self, trial_id: str, participant: str, description: str, lgpl_session: str,
-                  pl_session: str, set_order: list[str], l2r_omega: list[float], l2r_rollout: str,
+                  pl_session: str, set_order: list[str], l2r_omega: Omega | list[float], l2r_rollout: str,
                   l2r_summary: dict) -> None:
         with self._tx() as db:
             db.execute("INSERT INTO study_trials (id, participant, description, lgpl_session, "
@@ -382,10 +409,10 @@ class Store:
                        (trial_id, participant, description, lgpl_session, pl_session,
                         dumps(set_order), dumps(l2r_omega), l2r_rollout, dumps(l2r_summary), now()))
 
-    def trial(self, trial_id: str) -> sqlite3.Row | None:
+    def trial(self, trial_id: str) -> Record | None:
         return self._one("SELECT * FROM study_trials WHERE id = ?", (trial_id,))
 
-    def set_feedback(self, trial_id: str, text: str, omega: list[float], rollout: str,
+    def set_feedback(self, trial_id: str, text: str, omega: Omega | list[float], rollout: str,
                      summary: dict) -> None:
         """StoreConflict if the trial's finals were shown meanwhile (they are fixed)."""
         with self._tx() as db:
@@ -402,7 +429,7 @@ class Store:
                        "WHERE id = ? AND final_order IS NULL", (dumps(order), trial_id))
             row = db.execute("SELECT final_order FROM study_trials WHERE id = ?",
                              (trial_id,)).fetchone()
-        return json.loads(row[0])
+        return decode(row)["final_order"]
 
     def set_ratings(self, trial_id: str, ratings: dict[str, int], best: str) -> bool:
         """Complete the trial with its ratings; False if it was complete already."""
@@ -420,8 +447,8 @@ class Store:
                            [(d, now()) for d in digests])
 
     def next_render(self) -> str | None:
-        row = self._one("SELECT rollout FROM renders ORDER BY queued, rowid LIMIT 1")
-        return None if row is None else row[0]
+        return next(iter(self._column("SELECT rollout FROM renders ORDER BY queued, rowid LIMIT 1")),
+                    None)
 
     def render_done(self, digest: str) -> None:
         with self._tx() as db:
@@ -469,4 +496,11 @@ def now() -> float:
 
 
 def dumps(value) -> str:
-    return json.dumps(value, separators=(",", ":"))
+    """JSON text of a column's value; an Omega is written as its list of COMPONENTS."""
+    return json.dumps(value, separators=(",", ":"), default=_omega_list)
+
+
+def _omega_list(value) -> list[float]:
+    if isinstance(value, Omega):
+        return value.to_list()
+    raise TypeError(f"a {type(value).__name__} is not stored as JSON")

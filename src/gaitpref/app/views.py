@@ -19,7 +19,6 @@ Two pieces of wording live here, so the page only lays them out:
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Sequence
 
@@ -38,13 +37,17 @@ CROSSES_ZERO = 0.3  # the most certainty a speed whose spread includes the other
 
 
 def rollout_urls(digest: str) -> dict:
+    """Where a rollout plays from: its poses file (poses_url; video_url is the same file under
+    the name clients before poses_url read), its MP4 and its hash."""
     return {"video_url": f"/api/rollouts/{digest}/poses",
             "poses_url": f"/api/rollouts/{digest}/poses",
             "mp4_url": f"/api/rollouts/{digest}/video.mp4",
             "rollout": digest}
 
 
-def is_study(session) -> bool:
+def is_user_study_set(session) -> bool:
+    """Whether a session is one of a user-study trial's blinded sets (kind "study-lgpl" or
+    "study-pl", as the database has always named them)."""
     return session["kind"].startswith("study")
 
 
@@ -178,11 +181,11 @@ def candidate_fields(cid: str, idx: int, omega: Omega, rationale: str, blind: bo
             "relation": None if last is None else relation_words(omega, last)}
 
 
-def candidate_json(row, blind: bool = False, last: Omega | None = None) -> dict:
-    """blind: a user-study set's candidate, without the rationale that names its source."""
-    omega = Omega.from_sequence(json.loads(row["omega"]))
-    return {**candidate_fields(row["id"], row["idx"], omega, row["rationale"], blind, last),
-            **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"])}
+def candidate_json(row: dict, blind: bool = False, last: Omega | None = None) -> dict:
+    """A stored candidate (the store's record); blind: a user-study set's candidate, without
+    the rationale that names its source."""
+    return {**candidate_fields(row["id"], row["idx"], row["omega"], row["rationale"], blind, last),
+            **rollout_urls(row["rollout"]), "summary": row["summary"]}
 
 
 def result_fields(round_: int, omega: Omega, deployed: Omega, uncertainty: dict, loss: float,
@@ -199,22 +202,21 @@ def result_fields(round_: int, omega: Omega, deployed: Omega, uncertainty: dict,
             "loss": loss, "accuracy": accuracy, "robot": robot_command_json(deployed)}
 
 
-def result_json(row) -> dict:
-    probs = row["gait_probabilities"] if "gait_probabilities" in row.keys() else None
-    fields = result_fields(row["round"], Omega.from_sequence(json.loads(row["omega"])),
-                           Omega.from_sequence(json.loads(row["omega_deployed"])),
-                           json.loads(row["uncertainty"]), row["loss"], row["accuracy"],
-                           None if probs is None else json.loads(probs))
-    return {**fields, **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"]),
+def result_json(row: dict) -> dict:
+    """A stored result (the store's record)."""
+    fields = result_fields(row["round"], row["omega"], row["omega_deployed"], row["uncertainty"],
+                           row["loss"], row["accuracy"], row["gait_probabilities"])
+    return {**fields, **rollout_urls(row["rollout"]), "summary": row["summary"],
             "created": row["created"]}
 
 
-def behaviour_json(row) -> dict:
-    deployed = Omega.from_sequence(json.loads(row["omega_deployed"]))
+def behaviour_json(row: dict) -> dict:
+    """A saved behaviour (the store's record)."""
+    deployed = row["omega_deployed"]
     # No session id: the library is public, and a session id is the key to change it.
     return {"id": row["id"], "name": row["name"], "round": row["round"],
             "description": row["description"],
-            "omega": json.loads(row["omega"]), "omega_deployed": deployed.to_list(),
-            "omega_words": describe(deployed), "uncertainty": json.loads(row["uncertainty"]),
-            **rollout_urls(row["rollout"]), "summary": json.loads(row["summary"]),
+            "omega": row["omega"].to_list(), "omega_deployed": deployed.to_list(),
+            "omega_words": describe(deployed), "uncertainty": row["uncertainty"],
+            **rollout_urls(row["rollout"]), "summary": row["summary"],
             "export_url": f"/api/behaviours/{row['id']}/export", "created": row["created"]}

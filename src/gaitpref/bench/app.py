@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
                     t0 = time.perf_counter()
                     playing, data = streamed(c, "/api/sessions", {"description": description, "n": args.n})
                     for cand in data["candidates"]:
-                        c.get(cand["video_url"]).raise_for_status()
+                        c.get(cand["poses_url"]).raise_for_status()
                     t1 = time.perf_counter()
                     ids = [cand["id"] for cand in data["candidates"]]
                     # last best, first worst, the middle ones tied
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
                     t2 = time.perf_counter()
                     learned_playing, result = streamed(c, f"/api/sessions/{data['session_id']}/ranking",
                                                        {"order": order})
-                    c.get(result["video_url"]).raise_for_status()
+                    c.get(result["poses_url"]).raise_for_status()
                     t3 = time.perf_counter()
                     figures["candidates_playing_s"].append(playing)
                     figures["learned_playing_s"].append(learned_playing)

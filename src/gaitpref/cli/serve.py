@@ -68,7 +68,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "its machines)")
 
 
-def run(args: argparse.Namespace) -> int:
+def _check(args: argparse.Namespace) -> None:
+    """Every argument and the files they name, checked before anything loads."""
     from gaitpref.errors import ConfigError
 
     if not 0 <= args.port <= 65535:
@@ -90,23 +91,22 @@ def run(args: argparse.Namespace) -> int:
     if args.study is not None:
         if not args.study.is_file():
             raise ConfigError(f"no study file {args.study}")
-        from gaitpref.app.study import load_study
+        from gaitpref.app.user_study import load_user_study
 
-        load_study(args.study)  # a bad file fails now, before the models load
+        load_user_study(args.study)  # a bad file fails now, before the models load
     if args.backend == "openai":  # its config and credentials (no request is sent)
         from gaitpref.language.config import load_config
         from gaitpref.language.llm import ChatClient
 
         ChatClient(load_config(backend="openai"))
-    from gaitpref.app.guard import allowed_hosts  # light: stdlib and starlette's types
 
-    sock = listen_socket(args.host, args.port)  # a bad host or a busy port fails now, in one line
-    hosts = allowed_hosts(args.host)
-    if hosts is None:
-        print(f"gaitpref serve: warning: --host {args.host} is not a loopback address: anyone who "
-              "can reach this machine can use the app, read the saved behaviours and change any "
-              "session whose id they learn (there is no login); keep to a trusted network",
-              file=sys.stderr, flush=True)
+
+def _settings(args: argparse.Namespace):
+    """The app's settings, its data directory made private and its database checked."""
+    from gaitpref.app.service import Settings
+    from gaitpref.app.store import prepare_database
+    from gaitpref.errors import ConfigError
+
     os.environ.setdefault("MUJOCO_GL", "egl")
     # Everything the server writes (database, rollouts, videos, temp folders) is private,
     # whatever umask it was started with: a session's rollouts are its participant's
@@ -116,15 +116,11 @@ def run(args: argparse.Namespace) -> int:
         data_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create the data directory {data_dir}: {exc.strerror or exc}") from None
-    from gaitpref.app.server import MAX_BODY, Settings, create_app
-    from gaitpref.app.store import prepare_database
-
     settings = Settings(data_dir=data_dir, db_path=args.db, backend=args.backend,
                         policy=args.policy, seconds=args.seconds, videos=not args.no_videos,
                         max_queue=args.max_queue, max_sessions=args.max_sessions,
                         min_free_mb=args.min_free_mb)
     prepare_database(settings.db)  # a wrong --db fails now, before the models load
-
     try:  # fail here with one line rather than inside the server's start-up
         from gaitpref.policies.base import make_policy
 
@@ -133,10 +129,25 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"the {args.policy} policy is not available: {exc}") from None
     except (OSError, ValueError) as exc:
         raise ConfigError(f"the {args.policy} policy cannot be loaded: {exc}") from None
+    return settings
 
+
+def run(args: argparse.Namespace) -> int:
+    _check(args)
+    from gaitpref.app.guard import allowed_hosts  # light: stdlib and starlette's types
+
+    sock = listen_socket(args.host, args.port)  # a bad host or a busy port fails now, in one line
+    hosts = allowed_hosts(args.host)
+    if hosts is None:
+        print(f"gaitpref serve: warning: --host {args.host} is not a loopback address: anyone who "
+              "can reach this machine can use the app, read the saved behaviours and change any "
+              "session whose id they learn (there is no login); keep to a trusted network",
+              file=sys.stderr, flush=True)
+    settings = _settings(args)
     import uvicorn
 
     from gaitpref.app.guard import KEEP_ALIVE, RequestGuard, deadline_protocol
+    from gaitpref.app.server import MAX_BODY, create_app
     from gaitpref.executor import make_executor
 
     executor = make_executor(args.ray, args.workers)  # closed by the app when it stops
@@ -144,11 +155,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"gaitpref serve: simulating on {executor.describe()}", flush=True)
     app = create_app(settings, executor)
     if args.study is not None:
-        from gaitpref.app.study import attach_study
+        from gaitpref.app.user_study import attach_user_study
 
-        attach_study(app, args.study)
+        attach_user_study(app, args.study)
         print(f"gaitpref serve: user study from {args.study}; participants open /study", flush=True)
-    print(f"gaitpref serve: data in {data_dir}, database {settings.db}", flush=True)
+    print(f"gaitpref serve: data in {settings.data_dir}, database {settings.db}", flush=True)
     config = uvicorn.Config(RequestGuard(app, MAX_BODY, hosts), host=args.host, port=args.port,
                             log_level=args.log_level, access_log=False,
                             http=deadline_protocol(), timeout_keep_alive=KEEP_ALIVE)

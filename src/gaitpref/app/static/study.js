@@ -48,7 +48,7 @@ async function renderSets() {
       ol.append(li);
     });
     box.append(h, ol);
-    await Promise.all(set.candidates.map(c => play(ol.querySelector(`[data-id="${c.id}"] canvas`), c.video_url)));
+    await Promise.all(set.candidates.map(c => play(ol.querySelector(`[data-id="${c.id}"] canvas`), c.poses_url)));
   }
 }
 
@@ -77,7 +77,7 @@ async function submitRankings() {
       await api("POST", `/api/study/trials/${trial.trial_id}/sets/${ol.dataset.set}/ranking`, { order: orderOf(ol) });
     }
     show("#feedback");
-    await play($("#l2r-canvas"), trial.l2r.video_url);
+    await play($("#l2r-canvas"), trial.l2r.poses_url);
   });
 }
 
@@ -98,7 +98,7 @@ async function sendFeedback(ev) {
       ol.append(li);
     }
     show("#rate");
-    await Promise.all(finals.behaviours.map(b => play(ol.querySelector(`[data-label="${b.label}"] canvas`), b.video_url)));
+    await Promise.all(finals.behaviours.map(b => play(ol.querySelector(`[data-label="${b.label}"] canvas`), b.poses_url)));
   });
 }
 
