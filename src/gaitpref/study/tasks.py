@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from gaitpref.config import coerce_table
 from gaitpref.errors import ConfigError, OmegaError
 from gaitpref.files import load_toml
 from gaitpref.task.envelope import outside
@@ -44,6 +45,15 @@ def resolve_tasks(value: str | Path | None) -> Path:
     return Path(value)
 
 
+@dataclass(frozen=True)
+class _Entry:
+    """A [[task]] table as written, before its rules are checked."""
+
+    name: str = ""
+    description: str = ""
+    omega: tuple[float, ...] = ()
+
+
 def load_tasks(path: str | Path | None = None) -> list[StudyTask]:
     path = resolve_tasks(path)
     data = load_toml(path, "tasks file")
@@ -51,31 +61,30 @@ def load_tasks(path: str | Path | None = None) -> list[StudyTask]:
     if not isinstance(entries, list) or not entries:
         raise ConfigError(f"tasks file {path} has no [[task]] entries")
     tasks, seen = [], set()
-    for index, entry in enumerate(entries, start=1):
-        label = f"task #{index}" + (f" ({entry.get('name')!r})" if isinstance(entry, dict) and entry.get("name") else "")
-        if not isinstance(entry, dict):
+    for index, raw in enumerate(entries, start=1):
+        label = f"task #{index}" + (f" ({raw.get('name')!r})" if isinstance(raw, dict) and raw.get("name") else "")
+        if not isinstance(raw, dict):
             raise ConfigError(f"{path}: {label} is not a table")
-        name = entry.get("name")
-        if not isinstance(name, str) or not name.strip():
-            raise ConfigError(f"{path}: {label} has no name")
-        if name in seen:
-            raise ConfigError(f"{path}: {label} duplicates the name {name!r}")
-        description = entry.get("description")
-        if not isinstance(description, str) or not description.strip():
-            raise ConfigError(f"{path}: {label} has no description")
-        raw = entry.get("omega")
-        if not isinstance(raw, list):
-            raise ConfigError(f"{path}: {label} needs omega = [velocity, pitch, trot, pace, bound]")
-        try:
-            omega = Omega.from_sequence(raw)
-        except OmegaError as exc:
-            raise ConfigError(f"{path}: {label}: {exc}") from None
-        why = outside(omega.velocity, omega.pitch, omega.gait)
-        if why:  # no policy can show that behaviour, so no ranking could recover it
-            raise ConfigError(f"{path}: {label}'s omega is outside its gait's reachable envelope: {why}")
-        unknown = set(entry) - {"name", "description", "omega"}
-        if unknown:
-            raise ConfigError(f"{path}: {label} has unknown keys: {', '.join(sorted(unknown))}")
-        seen.add(name)
-        tasks.append(StudyTask(name, description.strip(), omega))
+        entry = _Entry(**coerce_table(_Entry, raw, str(path), f"task #{index}"))
+        tasks.append(_task(entry, raw, label, path, seen))
+        seen.add(entry.name)
     return tasks
+
+
+def _task(entry: _Entry, raw: dict, label: str, path: Path, seen: set[str]) -> StudyTask:
+    if not entry.name.strip():
+        raise ConfigError(f"{path}: {label} has no name")
+    if entry.name in seen:
+        raise ConfigError(f"{path}: {label} duplicates the name {entry.name!r}")
+    if not entry.description.strip():
+        raise ConfigError(f"{path}: {label} has no description")
+    if "omega" not in raw:
+        raise ConfigError(f"{path}: {label} needs omega = [velocity, pitch, trot, pace, bound]")
+    try:
+        omega = Omega.from_sequence(entry.omega)
+    except OmegaError as exc:
+        raise ConfigError(f"{path}: {label}: {exc}") from None
+    why = outside(omega.velocity, omega.pitch, omega.gait)
+    if why:  # no policy can show that behaviour, so no ranking could recover it
+        raise ConfigError(f"{path}: {label}'s omega is outside its gait's reachable envelope: {why}")
+    return StudyTask(entry.name, entry.description.strip(), omega)
