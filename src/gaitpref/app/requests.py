@@ -35,7 +35,8 @@ Description = Annotated[StrictStr, _text(check_description)]
 Feedback = Annotated[StrictStr, _text(check_feedback)]
 Name = Annotated[StrictStr, _text(lambda v: check_text(v, "name", MAX_NAME))]
 Participant = Annotated[StrictStr, _text(lambda v: check_text(v, "participant", MAX_PARTICIPANT))]
-# a session's key, compared byte by byte: a lone surrogate cannot be encoded (it was a 500)
+# a session's key, compared byte by byte: a lone surrogate cannot be encoded, so the text
+# check refuses it as a 400
 SessionKey = Annotated[StrictStr, _text(lambda v: check_text(v, "session_id", 200))]
 # A group of tied candidate ids; a bare id is a group of one.
 Group = Annotated[list[StrictStr], BeforeValidator(lambda v: [v] if isinstance(v, str) else v),

@@ -404,8 +404,8 @@ def _name_conflict() -> Iterator[None]:
 
 def attachment(name: str, suffix: str) -> str:
     """Content-Disposition for a download named after `name`: an ASCII filename for old
-    clients and RFC 5987's filename* with the name in UTF-8 (a header is Latin-1: a name with
-    other letters in the plain filename was a 500)."""
+    clients and RFC 5987's filename* with the name in UTF-8 (a header is Latin-1, so the
+    plain filename keeps to ASCII letters, digits, - and _)."""
     from urllib.parse import quote
 
     stem = name[:60]
