@@ -3,9 +3,9 @@
 - pre23.sqlite3: a database the app wrote (an interactive session through a ranking, a refine
   and a second ranking, a saved behaviour; one user-study trial rated, one with a set ranked);
 - responses.json: what the API answers for it (reads, a few refused requests) and, on the
-  same server, a new session and its ranking with ids and times replaced (golden.normalise).
+  same server, a new session and its ranking with ids and times replaced (app_golden.normalise).
 
-test_golden.py starts the app on a copy of the database and asks the same again.
+test_app_golden.py starts the app on a copy of the database and asks the same again.
 
     PYTHONPATH=src python tests/app/golden/make_golden.py
 """
@@ -22,7 +22,7 @@ HERE = Path(__file__).parent
 sys.path[:0] = [str(HERE), str(HERE.parent)]
 
 from app_server import Server  # noqa: E402
-from golden import STUDY_TOML, ask_all  # noqa: E402
+from app_golden import STUDY_TOML, ask_all  # noqa: E402
 
 
 def _ok(r, status=200):

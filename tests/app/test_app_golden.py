@@ -16,7 +16,7 @@ GOLDEN = Path(__file__).parent / "golden"
 sys.path.insert(0, str(GOLDEN))
 
 from app_server import Server  # noqa: E402
-from golden import STUDY_TOML, ask_all  # noqa: E402
+from app_golden import STUDY_TOML, ask_all  # noqa: E402
 
 
 @pytest.fixture(scope="module")
