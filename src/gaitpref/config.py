@@ -6,7 +6,7 @@ user study all read through here; each then checks its own rules (ranges, choice
 
 The coercer, for a field declared as
 - bool: true/false, or the words on/off, yes/no, 1/0 (as an environment variable gives them);
-- int: an integer, a whole float or the text of an integer (never a bool);
+- int: an integer or a whole float, or the text of one (never a bool);
 - float: a number or its text (never a bool), returned as float;
 - str: a string;
 - tuple[X, ...]: a list of any length; tuple[X, Y]: a list of exactly that many; each item
@@ -39,12 +39,17 @@ def _bool(value: Any) -> bool:
 def _int(value: Any) -> int:
     if isinstance(value, bool):
         raise ValueError
+    if isinstance(value, str):
+        try:
+            return int(value)
+        except ValueError:
+            value = float(value)  # "3.0": a whole float's text
     if isinstance(value, float):
         if not value.is_integer():
             raise ValueError
         return int(value)
-    if isinstance(value, (int, str)):
-        return int(value)
+    if isinstance(value, int):
+        return value
     raise ValueError
 
 

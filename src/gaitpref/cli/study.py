@@ -18,30 +18,32 @@ def _int_list(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
 
 
-def _setting(text: str) -> tuple[str, object]:
-    """NAME=VALUE, the value a number where it reads as one."""
+def _setting(text: str) -> tuple[str, str]:
+    """NAME=VALUE, both stripped (the value is coerced by the setting's declared type)."""
     name, sep, value = text.partition("=")
     if not sep or not name.strip() or not value.strip():
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    try:
-        return name.strip(), float(value)
-    except ValueError:
-        return name.strip(), value.strip()
+    return name.strip(), value.strip()
 
 
 def _settings(pairs, cls, flag: str) -> dict:
-    """Overrides for the frozen dataclass cls, each name checked against its fields."""
+    """Overrides for the frozen dataclass cls, each name checked against its fields and its
+    value coerced by the field's declared type (gaitpref.config.coerce)."""
     import dataclasses
+    import typing
 
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    from gaitpref.config import coerce
+
+    kinds = typing.get_type_hints(cls)
     out = {}
     for name, value in pairs or ():
-        if name not in fields:
-            raise ConfigError(f"{flag}: {name!r} is not a setting; expected one of {', '.join(fields)}")
-        default = fields[name].default
-        if isinstance(default, str) != isinstance(value, str) or isinstance(default, tuple):
-            raise ConfigError(f"{flag}: {name} takes a {type(default).__name__}, got {value!r}")
-        out[name] = int(value) if isinstance(default, int) and float(value).is_integer() else value
+        if name not in kinds:
+            raise ConfigError(f"{flag}: {name!r} is not a setting; expected one of {', '.join(kinds)}")
+        kind = kinds[name]
+        if typing.get_origin(kind) is tuple or dataclasses.is_dataclass(kind):  # one flag: one value
+            what = "tuple" if typing.get_origin(kind) is tuple else kind.__name__
+            raise ConfigError(f"{flag}: {name} takes a {what}, got {value!r}")
+        out[name] = coerce(value, kind, name, flag)
     try:
         cls(**out)
     except (TypeError, ValueError) as exc:

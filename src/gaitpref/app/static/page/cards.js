@@ -31,6 +31,18 @@ export function buildCard(c) {
     onchange: e => toggleTie(c.id, e.target.checked) });
   li.append(el("div", { class: "card-controls" }, up, el("label", { class: "tie-toggle" }, tie, " tie with previous"), down));
   if (c.rationale) li.title = c.rationale;
+  rankByKeys(li, c);
+  rankByMouse(li, c);
+  rankByTouch(li, head, c);
+  return li;
+}
+
+// whether a pointer at e drops after the card whose box is r (else before it)
+function dropsAfter(e, r) {
+  return isVertical() ? e.clientY > r.top + r.height / 2 : e.clientX > r.left + r.width / 2;
+}
+
+function rankByKeys(li, c) {
   li.addEventListener("keydown", e => {
     if (e.target !== li) return;
     if (e.key === "ArrowLeft" || e.key === "ArrowUp") { e.preventDefault(); move(c.id, -1); }
@@ -39,7 +51,9 @@ export function buildCard(c) {
     else if (e.key === "End") { e.preventDefault(); move(c.id, state.order.length - 1 - state.order.indexOf(c.id)); }
     else if (e.key === "t" || e.key === "T" || e.key === "=") { e.preventDefault(); toggleTie(c.id); }
   });
-  const after = (e, r) => isVertical() ? e.clientY > r.top + r.height / 2 : e.clientX > r.left + r.width / 2;
+}
+
+function rankByMouse(li, c) {
   li.addEventListener("dragstart", e => {
     if (viewOnly()) { e.preventDefault(); return; }
     e.dataTransfer.setData("text/plain", c.id); e.dataTransfer.effectAllowed = "move";
@@ -48,17 +62,20 @@ export function buildCard(c) {
   li.addEventListener("dragend", () => { li.classList.remove("dragging"); clearDrop(); });
   li.addEventListener("dragover", e => {
     e.preventDefault(); e.dataTransfer.dropEffect = "move";
-    clearDrop(); li.classList.add(after(e, li.getBoundingClientRect()) ? "drop-after" : "drop-before");
+    clearDrop(); li.classList.add(dropsAfter(e, li.getBoundingClientRect()) ? "drop-after" : "drop-before");
   });
   li.addEventListener("dragleave", () => li.classList.remove("drop-before", "drop-after"));
   li.addEventListener("drop", e => {
     e.preventDefault();
-    const dragged = e.dataTransfer.getData("text/plain"), isAfter = after(e, li.getBoundingClientRect());
+    const dragged = e.dataTransfer.getData("text/plain"), isAfter = dropsAfter(e, li.getBoundingClientRect());
     clearDrop();
     dropAt(dragged, c.id, isAfter);
   });
-  // Touch and pen: pointer events (a phone sends no HTML drag events). The card's top bar is
-  // the handle (touch-action: none), so a swipe anywhere else still scrolls the page.
+}
+
+// Touch and pen: pointer events (a phone sends no HTML drag events). The card's top bar is
+// the handle (touch-action: none), so a swipe anywhere else still scrolls the page.
+function rankByTouch(li, head, c) {
   head.addEventListener("pointerdown", e => {
     if (e.pointerType === "mouse" || viewOnly()) return;
     e.preventDefault();
@@ -72,7 +89,7 @@ export function buildCard(c) {
       // over a gap between cards (or the page scrolled under the finger) the last place holds
       const under = document.elementFromPoint(ev.clientX, ev.clientY), card = under && under.closest("#cards .card");
       if (card === li) target = null;
-      else if (card) { target = card; isAfter = after(ev, card.getBoundingClientRect()); }
+      else if (card) { target = card; isAfter = dropsAfter(ev, card.getBoundingClientRect()); }
       if (target) target.classList.add(isAfter ? "drop-after" : "drop-before");
     };
     const end = ev => {
@@ -82,7 +99,6 @@ export function buildCard(c) {
     };
     for (const [k, f] of [["pointermove", over], ["pointerup", end], ["pointercancel", end]]) head.addEventListener(k, f);
   });
-  return li;
 }
 
 // Put candidate `dragged` just before (or after) candidate `onto`: a mouse drop or a touch drag.
