@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sqlite3
 import sys
 from pathlib import Path
 
@@ -16,7 +15,7 @@ GOLDEN = Path(__file__).parent / "golden"
 sys.path.insert(0, str(GOLDEN))
 
 from app_server import Server  # noqa: E402
-from app_golden import STUDY_TOML, ask_all  # noqa: E402
+from app_golden import STUDY_TOML, ask_all, read_only  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +23,7 @@ def answers(tmp_path_factory):
     data = tmp_path_factory.mktemp("golden")
     (data / "study.toml").write_text(STUDY_TOML)
     shutil.copyfile(GOLDEN / "pre23.sqlite3", data / "gaitpref.sqlite3")
-    db = sqlite3.connect(f"file:{GOLDEN / 'pre23.sqlite3'}?mode=ro", uri=True)
+    db = read_only(GOLDEN / "pre23.sqlite3")
     srv = Server(data, extra=["--study", str(data / "study.toml")]).start()
     try:
         with srv.client() as c:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import sqlite3
+from pathlib import Path
 
 STUDY_TOML = """
 [study]
@@ -26,6 +28,12 @@ def normalise(value, names: dict | None = None):
     if isinstance(value, str):
         return _IDS.sub(lambda m: names.setdefault(m.group(0), f"<id{len(names)}>"), value)
     return value
+
+
+def read_only(path: Path) -> sqlite3.Connection:
+    """The committed database, read as it is: immutable, so SQLite writes no -wal or -shm
+    beside it (the file is in WAL mode, as the app leaves every database)."""
+    return sqlite3.connect(f"file:{path}?mode=ro&immutable=1", uri=True)
 
 
 def _answer(r) -> dict:

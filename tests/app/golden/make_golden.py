@@ -7,7 +7,9 @@
 
 test_app_golden.py starts the app on a copy of the database and asks the same again.
 
-    PYTHONPATH=src python tests/app/golden/make_golden.py
+    PYTHONPATH=src python tests/app/golden/make_golden.py            # both, afresh
+    PYTHONPATH=src python tests/app/golden/make_golden.py --answers  # responses.json only, for
+                                                       # a change meant to move the answers
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ HERE = Path(__file__).parent
 sys.path[:0] = [str(HERE), str(HERE.parent)]
 
 from app_server import Server  # noqa: E402
-from app_golden import STUDY_TOML, ask_all  # noqa: E402
+from app_golden import STUDY_TOML, ask_all, read_only  # noqa: E402
 
 
 def _ok(r, status=200):
@@ -53,24 +55,29 @@ def fill(c) -> None:
                        json={"ratings": {"1": 7, "2": 5, "3": 3, "4": 1}, "best": "2"}))
 
 
-def main() -> None:
+def write_database(tmp: Path, target: Path) -> None:
+    data = tmp / "fill"
+    data.mkdir()
+    (data / "study.toml").write_text(STUDY_TOML)
+    srv = Server(data, extra=["--study", str(data / "study.toml")]).start()
+    try:
+        with srv.client() as c:
+            fill(c)
+    finally:
+        srv.stop()
+    src = sqlite3.connect(data / "gaitpref.sqlite3")
+    target.unlink(missing_ok=True)
+    dst = sqlite3.connect(target)
+    src.backup(dst)
+    dst.close()
+    src.close()
+
+
+def main(answers_only: bool) -> None:
+    target = HERE / "pre23.sqlite3"
     with tempfile.TemporaryDirectory() as tmp:
-        data = Path(tmp) / "fill"
-        data.mkdir()
-        (data / "study.toml").write_text(STUDY_TOML)
-        srv = Server(data, extra=["--study", str(data / "study.toml")]).start()
-        try:
-            with srv.client() as c:
-                fill(c)
-        finally:
-            srv.stop()
-        src = sqlite3.connect(data / "gaitpref.sqlite3")
-        target = HERE / "pre23.sqlite3"
-        target.unlink(missing_ok=True)
-        dst = sqlite3.connect(target)
-        src.backup(dst)
-        dst.close()
-        src.close()
+        if not answers_only:
+            write_database(Path(tmp), target)
         replay = Path(tmp) / "replay"
         replay.mkdir()
         (replay / "study.toml").write_text(STUDY_TOML)
@@ -78,11 +85,11 @@ def main() -> None:
         srv = Server(replay, extra=["--study", str(replay / "study.toml")]).start()
         try:
             with srv.client() as c:
-                answers = ask_all(c, sqlite3.connect(target))
+                answers = ask_all(c, read_only(target))
         finally:
             srv.stop()
     (HERE / "responses.json").write_text(json.dumps(answers, indent=1, sort_keys=True) + "\n")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:] == ["--answers"])
