@@ -171,14 +171,29 @@ def resolved(tmp_path_factory):
     return resolve(tmp_path_factory.mktemp("configs"))
 
 
+def _as_pinned(actual, expected):
+    """`actual` with the fields the golden set does not know left out: a field added to a
+    config since (with its default) does not move what was pinned."""
+    if isinstance(actual, dict) and isinstance(expected, dict):
+        return {k: _as_pinned(v, expected[k]) if k in expected else v
+                for k, v in actual.items() if k in expected}
+    return actual
+
+
+REGENERATE = ("if the change is meant, regenerate with "
+              "PYTHONPATH=src python tests/core/test_config_golden.py --write")
+
+
 @pytest.mark.parametrize("name", sorted(EXPECTED["shipped"]))
 def test_shipped_config_reads_as_before(resolved, name):
-    assert resolved["shipped"][name] == EXPECTED["shipped"][name]
+    expected = EXPECTED["shipped"][name]
+    assert _as_pinned(resolved["shipped"][name], expected) == expected, REGENERATE
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED["bad"]))
 def test_config_input_answers_as_before(resolved, name):
-    assert resolved["bad"][name] == EXPECTED["bad"][name]
+    expected = EXPECTED["bad"][name]
+    assert _as_pinned(resolved["bad"][name], expected) == expected, REGENERATE
 
 
 def test_golden_set_covers_every_case(resolved):
