@@ -81,19 +81,18 @@ TRAIN_BAD = {
     "imu": "[env]\nimu_latency_p = 2.0\n", "lr_end": "[dagger]\nlearning_rate_end = 1.0\n",
     "ok_partial": "seed = 3\n[env]\ngait_odds = [1, 0, 2]\n[policy]\nhidden = [64, 64]\n",
 }
-LANGUAGE_BAD = {
-    "unknown": "[language]\nflavour = 1\n", "table": "language = 3\n",
-    "float_text": "[language]\ntemperature = 'hot'\n", "float_range": "[language]\ntemperature = 3.0\n",
-    "float_text_number": "[language]\ntemperature = '0.5'\n",
-    "int_float": "[language]\nmax_retries = 2.5\n", "int_whole_float": "[language]\nmax_retries = 2.0\n",
-    "int_text": "[language]\nmax_retries = '3'\n", "int_bool": "[language]\nmax_retries = true\n",
-    "bool_text_off": "[language]\ncache = 'off'\n", "bool_text_bad": "[language]\ncache = 'maybe'\n",
-    "bool_int": "[language]\ncache = 1\n", "str_int": "[language]\nmodel = 3\n",
-    "backend": "[language]\nbackend = 'gpt'\n", "url": "[language]\nbase_url = 'ftp://x'\n",
-    "timeout_bool": "[language]\ntimeout_s = true\n", "float_int": "[language]\ntimeout_s = 3\n",
-    "examples": "[language]\nexamples = 'all'\n", "other_tables": "[other]\nx = 1\n",
-    "ok": "[language]\nbackend = 'random'\nn_examples = 3\n",
-}
+# each a line of the [language] table, but the two that test the table itself
+LANGUAGE_BAD = {name: f"[language]\n{line}\n" for name, line in (
+    ("unknown", "flavour = 1"), ("float_text", "temperature = 'hot'"),
+    ("float_range", "temperature = 3.0"), ("float_text_number", "temperature = '0.5'"),
+    ("int_float", "max_retries = 2.5"), ("int_whole_float", "max_retries = 2.0"),
+    ("int_text", "max_retries = '3'"), ("int_bool", "max_retries = true"),
+    ("bool_text_off", "cache = 'off'"), ("bool_text_bad", "cache = 'maybe'"),
+    ("bool_int", "cache = 1"), ("str_int", "model = 3"), ("backend", "backend = 'gpt'"),
+    ("url", "base_url = 'ftp://x'"), ("timeout_bool", "timeout_s = true"),
+    ("float_int", "timeout_s = 3"), ("examples", "examples = 'all'"),
+    ("ok", "backend = 'random'\nn_examples = 3"))}
+LANGUAGE_BAD |= {"table": "language = 3\n", "other_tables": "[other]\nx = 1\n"}
 LANGUAGE_ENV = {
     "temperature": {"GAITPREF_LLM_TEMPERATURE": "x"}, "cache_bad": {"GAITPREF_LLM_CACHE": "maybe"},
     "cache_off": {"GAITPREF_LLM_CACHE": "OFF"}, "retries_float": {"GAITPREF_LLM_MAX_RETRIES": "2.5"},
