@@ -10,7 +10,7 @@ import gaitpref
 # lowest first; a module may import from strictly lower layers only (none beside it)
 LAYERS = (
     ("errors",),
-    ("files", "executor"),
+    ("files", "executor", "config"),  # config: the one coercer and builder of typed configs
     ("robot",),  # the model, its figures and kinematics
     ("task",),  # omega, the gaits, the envelopes, the reward
     ("sim",),  # the physics core, the batched env, records, rendering
