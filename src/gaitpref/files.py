@@ -21,6 +21,13 @@ MAX_BYTES = 64 << 20  # no config, task list or policy JSON of ours comes near t
 MAX_DEPTH = 64  # ours nest 4 deep; deeper ones would reach the recursion limit of what reads them
 
 
+def is_hex(text: object, length: int | None = None) -> bool:
+    """A non-empty string of lowercase hex digits (of exactly `length`, if given): the app's
+    session ids and rollout digests, checked before they name a file or seed a draw."""
+    return (isinstance(text, str) and bool(text) and (length is None or len(text) == length)
+            and all(c in "0123456789abcdef" for c in text))
+
+
 def _reason(exc: OSError) -> str:
     if exc.errno == errno.ENOENT:
         return "it does not exist"

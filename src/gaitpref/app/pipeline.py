@@ -25,11 +25,11 @@ from gaitpref.app.generators import GeneratorCache
 from gaitpref.app.poses import poses_from_qpos
 from gaitpref.app.renderer import VideoRenderer, render_video_file
 from gaitpref.app.rollouts import RolloutStore, StoredRollout, playback
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 from gaitpref.task.omega import COMPONENTS, GAITS, Omega
 
 log = logging.getLogger("gaitpref.app")
 
-ROLLOUT_SECONDS = 10.0
 PREVIEW_SECONDS = 2.0  # simulated first and sent at once: playback starts before the rest exists
 
 

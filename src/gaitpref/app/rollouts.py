@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from gaitpref.app.poses import poses_from_qpos
+from gaitpref.files import is_hex
 from gaitpref.task.omega import Omega
 
 log = logging.getLogger("gaitpref.app")
@@ -38,6 +39,9 @@ class StoredRollout:
     path: Path  # the rollout's directory
 
 
+DIGEST_LENGTH = 24  # hex digits of a rollout's content hash: its directory's name
+
+
 def content_hash(record: dict[str, np.ndarray]) -> str:
     h = hashlib.sha256()
     for key in ("omega", "dt", "qpos", "contacts"):
@@ -45,16 +49,12 @@ def content_hash(record: dict[str, np.ndarray]) -> str:
         h.update(key.encode())
         h.update(str(arr.dtype).encode() + str(arr.shape).encode())
         h.update(arr.tobytes())
-    return h.hexdigest()[:24]
+    return h.hexdigest()[:DIGEST_LENGTH]
 
 
 def playback(record: dict) -> dict:
     """A rollout's poses for the browser (see poses.poses_from_qpos)."""
     return poses_from_qpos(record["qpos"], float(record["dt"]), contacts=record["contacts"])
-
-
-def valid_hash(digest: str) -> bool:
-    return isinstance(digest, str) and len(digest) == 24 and all(c in "0123456789abcdef" for c in digest)
 
 
 def _pid_alive(pid: int) -> bool:
@@ -81,7 +81,7 @@ def sweep_rollouts(rollout_dir: Path) -> int:
             if pid is None or pid == os.getpid() or not _pid_alive(pid):
                 shutil.rmtree(path, ignore_errors=True)
                 removed += 1
-        elif entry.is_dir() and valid_hash(entry.name):
+        elif entry.is_dir() and is_hex(entry.name, DIGEST_LENGTH):
             if not (path / "summary.json").exists():
                 shutil.rmtree(path, ignore_errors=True)
                 removed += 1
@@ -134,11 +134,11 @@ class RolloutStore:
                 shutil.rmtree(tmp, ignore_errors=True)
 
     def exists(self, digest: str) -> bool:
-        return valid_hash(digest) and (self.dir / digest / "summary.json").exists()
+        return is_hex(digest, DIGEST_LENGTH) and (self.dir / digest / "summary.json").exists()
 
     def poses_path(self, digest: str) -> Path | None:
         path = self.dir / digest / "poses.json"
-        return path if valid_hash(digest) and path.exists() else None
+        return path if is_hex(digest, DIGEST_LENGTH) and path.exists() else None
 
     def summary_path(self, digest: str) -> Path:
         return self.dir / digest / "summary.json"

@@ -20,11 +20,13 @@ from gaitpref.app.compute import ComputeQueue, Emit, Work, quiet, streamed
 from gaitpref.app.errors import ApiError, or_404
 from gaitpref.app.pipeline import PREVIEW_SECONDS, Learned, Pipeline
 from gaitpref.app.poses import model_geoms
+from gaitpref.files import is_hex
 from gaitpref.app.store import NameTaken, NewCandidate, NewResult, Store, StoreConflict
 from gaitpref.app.views import (behaviour_json, candidate_fields, candidate_json,
                                 is_user_study_set, relative_json, result_fields, result_json)
 from gaitpref.errors import GaitprefError
 from gaitpref.preference.ranking import Ranking
+from gaitpref.task.envelope import ROLLOUT_SECONDS
 from gaitpref.task.omega import Omega
 
 log = logging.getLogger("gaitpref.app")
@@ -38,7 +40,7 @@ class Settings:
     db_path: Path | None = None
     backend: str = "offline"
     policy: str = "controller"  # the gait controller; "learned": the shipped robot-format gait policy
-    seconds: float = 10.0
+    seconds: float = ROLLOUT_SECONDS
     videos: bool = True
     max_queue: int = 8  # requests admitted to the compute path at once (one computes)
     max_sessions: int = 1000  # a session's rollouts take ~2.5 MB without video
@@ -336,7 +338,7 @@ class Service:
             raise ApiError(409, f"round {round_} has no ranking yet; rank its candidates first")
         learned = Learned(result["omega"], result["omega_deployed"], result["uncertainty"],
                           result["loss"], result["accuracy"], 0.0, result["gait_probabilities"])
-        seed = int(session_id[:8], 16) + round_ if _is_hex(session_id[:8]) else round_
+        seed = int(session_id[:8], 16) + round_ if is_hex(session_id[:8]) else round_
         self.check_room()
         head = {"session_id": session_id, "round": round_ + 1, "description": session["description"],
                 "n": session["n"], "source": "refine",
@@ -418,5 +420,3 @@ def _finite(x: float) -> float:
     return float(x) if math.isfinite(x) else 1e300
 
 
-def _is_hex(text: str) -> bool:
-    return bool(text) and all(c in "0123456789abcdef" for c in text)

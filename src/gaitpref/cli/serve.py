@@ -27,6 +27,8 @@ def default_data_dir() -> Path:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from gaitpref.task.envelope import ROLLOUT_SECONDS
+
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks a free one)")
     parser.add_argument("--db", type=Path, default=None,
@@ -39,7 +41,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", choices=("controller", "learned"), default="controller",
                         help="policy that plays each omega (default controller: the gait controller; learned: the "
                              "shipped robot-format gait policy, the one `gaitpref export` writes for the robot)")
-    parser.add_argument("--seconds", type=float, default=10.0,
+    parser.add_argument("--seconds", type=float, default=ROLLOUT_SECONDS,
                         help="length of each rollout in seconds (default 10)")
     parser.add_argument("--no-videos", action="store_true",
                         help="do not render MP4s in the background (they are still rendered on "
