@@ -17,6 +17,14 @@ from gaitpref.rollout import RolloutSpec, rollout_batch, summarize
 from gaitpref.task.envelope import ROLLOUT_SECONDS
 
 args = sys.argv[1:]
+if {"-h", "--help"} & set(args):
+    print(__doc__)
+    sys.exit(0)
+unknown = [a for a in args if "=" not in a and a != "--statistic" and a not in GRIDS
+           and not (a[:1].isdigit() and "-" in a)]
+if unknown:
+    sys.exit(f"contract_margins.py: {unknown[0]!r} is neither SEEDS (e.g. 0-7), a gait ({', '.join(GRIDS)}), "
+             f"NAME=V nor --statistic")
 statistic = "--statistic" in args
 args = [a for a in args if a != "--statistic"]
 seeds = range(0, 8)
