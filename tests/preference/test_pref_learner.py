@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from gaitpref.errors import ConfigError, RankingError, TrajectoryError
-from gaitpref.preference.learner import LearnConfig, features_from_records, fit_sets, learn
+from gaitpref.preference.learner import LearnConfig, features_from_records, fit_sets, learn, prior_centre
 from gaitpref.preference.objective import Objective, RankingData
 from gaitpref.preference.posterior import (describe_gait_belief, gait_prior, gait_probabilities,
                                            laplace_sd, log_evidence)
@@ -22,12 +22,12 @@ SPECS = [SegmentSpec(k=50, stride=10), SegmentSpec(k=50, mode="random", samples=
          SegmentSpec(k=50, mode="all", max_batch=25_000)]  # "all": 100^2 per pair, 6 batches
 
 
-def _objective(records, spec, likelihood="bt", ranking=RANKING, sets=None, tau=0.3):
+def _objective(records, spec, likelihood="bt", ranking=RANKING, sets=None, tau=0.3, centre=LearnConfig().prior_centre):
     """The objective of all three gaits at one temperature, as `fit_sets` builds it."""
     features, candidates, length = features_from_records(records)
     sets = sets or [RankedSet.whole(parse_ranking(ranking, len(records)))]
     data = RankingData(sets, len(records), length, spec, seed=0)
-    return Objective(features, data, range(3), candidates[:, :2].mean(0), (0.29, 0.17),
+    return Objective(features, data, range(3), prior_centre(candidates, sets, centre), (0.29, 0.17),
                      likelihood, tau), features, data
 
 
@@ -138,8 +138,9 @@ def test_laplace_evidence_of_a_gaussian_is_exact():
 
 
 def test_gait_probabilities_agree_with_numerical_integration(small_records):
-    """Laplace's P(gait) against the evidence integrated on a fine grid over the box."""
-    obj, features, data = _objective(small_records, SPECS[0], "bt", ranking="0,2,3,1")
+    """Laplace's P(gait) against the evidence integrated on a fine grid over the box (the prior
+    centred inside the bound's envelope, so that no gait's mass sits at its envelope's edge)."""
+    obj, features, data = _objective(small_records, SPECS[0], "bt", ranking="0,2,3,1", centre="mean")
     v = torch.linspace(LOWER[0], UPPER[0], 81, dtype=torch.float64)
     p = torch.linspace(LOWER[1], UPPER[1], 61, dtype=torch.float64)
     grid = torch.stack(torch.meshgrid(v, p, indexing="ij"), dim=-1).reshape(-1, 2)
@@ -148,7 +149,7 @@ def test_gait_probabilities_agree_with_numerical_integration(small_records):
     log_z = torch.logsumexp(-energies, dim=0) + math.log(cell)
     quadrature = torch.softmax(log_z, dim=0).numpy()
     result = fit_sets(features, data.sets, features_from_records(small_records)[1],
-                      LearnConfig(segments=SPECS[0], temperatures=(0.3,),
+                      LearnConfig(segments=SPECS[0], temperatures=(0.3,), prior_centre="mean",
                                   gait_prior_count=1e9))  # ~uniform gait prior: evidence only
     assert np.allclose(result.gait_probabilities, quadrature, atol=0.05)
 

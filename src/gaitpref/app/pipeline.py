@@ -25,7 +25,7 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Collection, Sequence
 
 from functools import lru_cache
 
@@ -54,7 +54,7 @@ class Learned:
     deployed: Omega
     uncertainty: dict[str, float | None]  # per component; None where the fit is flat
     loss: float
-    accuracy: float | None
+    accuracy: float | None  # the agreement shown: learner.shown_agreement (None: only ties)
     seconds: float
     # P(gait) from the learner where it gives one ({trot, pace, bound} -> probability); None
     # from a learner that does not
@@ -249,13 +249,16 @@ class Pipeline:
             return [(c.omega, c.rationale) for c in proposal.candidates], understanding
         return [(o, "") for o in gen.propose(description, n, seed)], None
 
-    def refine(self, learned: Learned, n: int, seed: int) -> list[tuple[Omega, str]]:
+    def refine(self, learned: Learned, n: int, seed: int,
+               seen_gaits: Collection[str] | None = None) -> list[tuple[Omega, str]]:
         """The next round's candidates, chosen from what was learned by the same rule as the
-        study's lgpl-refine (`gaitpref.preference.refine.next_candidates`)."""
+        study's lgpl-refine (`gaitpref.preference.refine.next_candidates`); `seen_gaits`, the
+        gaits of the candidates shown so far, each get a probe when missing."""
         from gaitpref.preference.refine import Belief, next_candidates
 
         return next_candidates(Belief.from_stored(learned.omega, learned.uncertainty,
-                                                  learned.gait_probabilities), n, seed)
+                                                  learned.gait_probabilities), n, seed,
+                               seen_gaits=seen_gaits)
 
     # rollouts -----------------------------------------------------------------------------
     def busy(self) -> bool:
@@ -347,7 +350,7 @@ class Pipeline:
         for name, u in zip(COMPONENTS, result.uncertainty):
             unc[name] = float(u) if math.isfinite(u) else None
         return Learned(result.omega, result.deployed, unc, float(result.loss),
-                       None if result.accuracy is None else float(result.accuracy),
+                       None if result.agreement is None else float(result.agreement),
                        float(result.seconds), gait_probabilities_of(result))
 
     def close(self) -> None:

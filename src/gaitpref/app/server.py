@@ -544,7 +544,9 @@ class App:
                 "n": session["n"], "source": "refine",
                 "relative_to": relative_json(round_, learned.deployed)}
         with self.work.track(session_id, "round", round_ + 1, emit) as emit:
-            candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed),
+            seen = {Omega.from_sequence(json.loads(c["omega"])).gait
+                    for r in range(1, round_ + 1) for c in self.store.candidates(session_id, r)}
+            candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed, seen),
                                                    emit, head, last=learned.deployed)
             try:
                 self.store.add_round(session_id, round_ + 1, "refine", candidates)

@@ -38,6 +38,9 @@ __all__ = ["LearnConfig", "LearnResult", "fit", "fit_sets", "learn", "learn_sets
            "features_from_records", "trajectory_means"]
 
 
+PRIOR_CENTRES = ("top", "mean")
+
+
 @dataclass(frozen=True)
 class LearnConfig:
     segments: SegmentSpec = field(default_factory=SegmentSpec)
@@ -49,7 +52,9 @@ class LearnConfig:
     # (its likelihood too flat to move off the candidates' mean, dev 0.0097 vs top-1 0.0105);
     # (0.5, 0.1, 0.02) took it to 0.0065 with the gait right in every dev cell (docs/results)
     temperatures: tuple[float, ...] = (0.5, 0.1, 0.02)
-    # Gaussian prior around the candidates' mean velocity and pitch
+    # Gaussian prior on velocity and pitch, centred on the last ranking's top pick ("top") or
+    # on the candidates' mean ("mean"): see `prior_centre`
+    prior_centre: str = "top"
     velocity_prior_sd: float = 0.29  # m/s
     pitch_prior_sd: float = 0.17  # rad
     gait_prior_count: float = 1.0  # pseudo-count added to each gait's number of candidates
@@ -59,6 +64,9 @@ class LearnConfig:
     weights: RewardWeights = field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
+        if self.prior_centre not in PRIOR_CENTRES:
+            raise ConfigError(f"prior_centre {self.prior_centre!r} unknown; expected one of "
+                              f"{', '.join(PRIOR_CENTRES)}")
         if self.likelihood not in LIKELIHOODS:
             raise ConfigError(f"likelihood {self.likelihood!r} unknown; expected one of "
                               f"{', '.join(LIKELIHOODS)}")
@@ -100,9 +108,10 @@ class LearnResult:
     loss: float  # E at the deployed omega (data + prior)
     data_loss: float  # the negative log-likelihood part
     accuracy: float | None  # pairwise accuracy of whole-trajectory returns (strict pairs)
+    agreement: float | None  # what a person is shown: `shown_agreement` (strict pairs)
     segment_accuracy: float  # the same over the segment comparisons (tied pairs: half credit)
     uncertainty: tuple[float, ...]  # velocity, pitch: Laplace sd; gaits: sqrt(P (1 - P))
-    prior_mean: tuple[float, float]  # the prior's centre: candidates' mean velocity, pitch
+    prior_mean: tuple[float, float]  # the prior's centre (velocity, pitch): see LearnConfig.prior_centre
     gait_prior: tuple[float, float, float]
     n_rollouts: int
     n_pairs: int  # trajectory comparisons
@@ -132,6 +141,7 @@ class LearnResult:
             "loss": self.loss,
             "data_loss": self.data_loss,
             "accuracy": self.accuracy,
+            "agreement": self.agreement,
             "segment_accuracy": self.segment_accuracy,
             "uncertainty": dict(zip(COMPONENTS, self.uncertainty)),
             "prior_mean": list(self.prior_mean),
@@ -167,7 +177,7 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
     candidates = np.asarray(candidates, dtype=np.float64).reshape(n, -1)
     length = features.length
     data = RankingData(sets, n, length, config.segments, config.seed)
-    mu = candidates[:, :2].mean(axis=0)
+    mu = prior_centre(candidates, sets, config.prior_centre)
     # one row per hypothesis (temperature, gait): gaits vary fastest
     temps = config.temperatures
     gait_of = [g for _ in temps for g in range(len(GAITS))]
@@ -222,6 +232,8 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
     pairs, targets = data.pairs.numpy(), data.targets.numpy()
     strict = targets == 1.0
     accuracy = float(np.mean(returns[pairs[strict, 0]] > returns[pairs[strict, 1]])) if strict.any() else None
+    agreement = shown_agreement(features, candidates, pairs[strict], deployed, config.weights) \
+        if strict.any() else None
     # only the deployed row's: one hypothesis' pass instead of all of them
     seg_acc = Objective(features, data, [gait_of[best_row]], mu,
                         (config.velocity_prior_sd, config.pitch_prior_sd), config.likelihood,
@@ -232,11 +244,45 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
         omega=raw, deployed=deployed, gait_probabilities=tuple(float(p) for p in probs),
         gait_fits=tuple(fits), temperature_probabilities=tuple(float(p) for p in joint.sum(axis=1)),
         loss=float(energy[best_row]), data_loss=float(nll[best_row]),
-        accuracy=accuracy, segment_accuracy=float(seg_acc[0]), uncertainty=uncertainty,
+        accuracy=accuracy, agreement=agreement, segment_accuracy=float(seg_acc[0]), uncertainty=uncertainty,
         prior_mean=(float(mu[0]), float(mu[1])), gait_prior=tuple(float(p) for p in prior),
         n_rollouts=n, n_pairs=len(pairs), n_comparisons=data.comparisons.count, length=length,
         iterations=iterations, evaluations=evaluations, converged=converged,
         seconds=time.perf_counter() - start_time, config=config)
+
+
+def prior_centre(candidates: np.ndarray, sets: Sequence[RankedSet], rule: str) -> np.ndarray:
+    """The prior's centre (velocity, pitch): "top", the commanded velocity and pitch of the
+    last ranking's best group (its mean where the best tie), so that a direction the
+    comparisons leave unconstrained stays where the person pointed; "mean", the candidates'."""
+    if rule == "mean":
+        return candidates[:, :2].mean(axis=0)
+    last = sets[-1]
+    top = [last.indices[i] for i in last.ranking.top]
+    return candidates[top, :2].mean(axis=0)
+
+
+def shown_agreement(features: RewardFeatures, candidates: np.ndarray, pairs: np.ndarray,
+                    omega: Omega, weights: RewardWeights = RewardWeights()) -> float:
+    """The share of ordered pairs (i preferred to j, (P, 2)) in which omega prefers i as the
+    person saw it: each rollout scored by the reward's omega terms at its mean velocity and
+    pitch with its commanded gait as its gait agreement (one-hot), i.e. by whether omega's
+    speed, pitch and gait lie nearer i's than j's (score ties count half).
+
+    Whole-trajectory returns (`LearnResult.accuracy`) also credit what omega does not choose:
+    a cleaner trot, less torque. There a ranking that put a cleanly trotting stand first can
+    read as fully explained by a brisk backward trot; here the stand is nearer the ranking's
+    top only if omega's speed is."""
+    n = int(features.forward_velocity.shape[0])
+    zeros = torch.zeros(n, 1, dtype=DTYPE)
+    gait_of = np.argmax(np.asarray(candidates, dtype=np.float64)[:, 2:], axis=1)
+    shown = RewardFeatures(forward_velocity=features.forward_velocity.mean(-1, keepdim=True),
+                           pitch=features.pitch.mean(-1, keepdim=True),
+                           gait_agreement=torch.eye(len(GAITS), dtype=DTYPE)[gait_of][:, None, :],
+                           action_rate=zeros, torque=zeros, body_rate=zeros, heading_error=zeros)
+    score = trajectory_means(shown, torch.as_tensor(omega.to_array()), weights)
+    first, second = score[pairs[:, 0]], score[pairs[:, 1]]
+    return float(np.mean((first > second) + 0.5 * (first == second)))
 
 
 def trajectory_means(features: RewardFeatures, omega: torch.Tensor,

@@ -4,7 +4,13 @@ A round is informative where the fit is unsure, so the candidates are placed by 
 believes (`Belief`):
 
 1. the learned omega itself (the person sees what was learned, and ranks it against the rest);
-2. where the gait is uncertain, the runner-up gait (P(gait) >= `min_gait_probability`; up to
+2. every gait the person has not been shown yet (`seen_gaits`), at the learned velocity and
+   pitch (as far as that gait's envelope goes): a ranking can only overturn a gait it saw,
+   and the gait posterior of a gait never shown is the language prior's belief alone, not
+   evidence. A gait that was shown and ranked low is ruled out by that ranking and gets no
+   probe unless the posterior still gives it weight (3). Where more gaits are unseen than
+   there are slots, they take the learned omega's slot too;
+3. where the gait is uncertain, the runner-up gait (P(gait) >= `min_gait_probability`; up to
    `max_gait_alternatives` of the others, most probable first) at the learned velocity and
    pitch, so that only the gait differs and the ranking answers the gait question directly;
 3. the remaining slots on an ellipse around the learned velocity and pitch with radii
@@ -17,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Collection, Mapping
 
 import numpy as np
 
@@ -70,6 +76,7 @@ class RefineSettings:
     # 0.0080, the slot going to speed and pitch instead)
     min_gait_probability: float = 0.1
     max_gait_alternatives: int = 1
+    probe_unseen_gaits: bool = True  # every gait not shown yet gets a probe (rule 2)
     # ellipse radii in Laplace sds: 1.5 since the learner reads consistent rankings sharply
     # (three temperatures) and its sds shrank; at 1.0 lgpl-refine 4 + 4 tied one-shot LGPL 8 on
     # the paper's five (0.00116 vs 0.00121), at 1.5 0.0008 (dev 0.0022 -> 0.0023, a tie)
@@ -84,19 +91,30 @@ class RefineSettings:
 
 
 def next_candidates(belief: Belief, n: int, seed: int = 0,
-                    settings: RefineSettings = RefineSettings()) -> list[tuple[Omega, str]]:
-    """n distinct candidates (omega, why) for the next round, the learned omega first."""
+                    settings: RefineSettings = RefineSettings(),
+                    seen_gaits: Collection[str] | None = None) -> list[tuple[Omega, str]]:
+    """n distinct candidates (omega, why) for the next round, the learned omega first
+    (unless more gaits are unseen than n - 1). `seen_gaits`: the gaits of every candidate
+    shown so far (None: all of them)."""
     if n < 1:
         return []
     s = settings
     centre = belief.omega.deployed()
-    out: list[tuple[Omega, str]] = [(centre, "the learned behaviour")]
     probs = np.asarray(belief.gait_probabilities, dtype=np.float64)
+    by_belief = [GAITS[int(g)] for g in np.argsort(-probs, kind="stable")]
+    seen = set(GAITS if seen_gaits is None or not s.probe_unseen_gaits else seen_gaits) | {centre.gait}
+    unseen = [g for g in by_belief if g not in seen]
+    probes = [(_omega(centre.velocity, centre.pitch, g, s.decimals),
+               f"learned, {GAIT_WORDS[g]} instead (not shown yet)") for g in unseen]
+    if len(probes) >= n:
+        return probes[:n]
+    out: list[tuple[Omega, str]] = [(centre, "the learned behaviour"), *probes]
     # keep one slot for velocity and pitch when there are three or more
-    gait_slots = min(s.max_gait_alternatives, n - 1 - (1 if n >= 3 else 0))
-    for g in np.argsort(-probs, kind="stable"):
-        gait = GAITS[int(g)]
-        if len(out) - 1 >= gait_slots or gait == centre.gait or probs[g] < s.min_gait_probability:
+    gait_slots = len(probes) + min(s.max_gait_alternatives, n - 1 - len(probes) - (1 if n >= 3 else 0))
+    for gait in by_belief:
+        g = GAITS.index(gait)
+        if len(out) - 1 >= gait_slots or gait == centre.gait or gait in unseen \
+                or probs[g] < s.min_gait_probability:
             continue
         omega = _omega(centre.velocity, centre.pitch, gait, s.decimals)
         out.append((omega, f"learned, {GAIT_WORDS[gait]} instead ({100 * probs[g]:.0f} % likely)"))

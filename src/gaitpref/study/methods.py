@@ -165,7 +165,8 @@ def refine_rounds(task: StudyTask, n: int, seed: int, ctx: GroupContext) -> list
         return [result]
     proposals = next_candidates(Belief.from_result(result), second,
                                 seed=group_seed(task, n, seed, "refine"),
-                                settings=RefineSettings(**ctx.refine))
+                                settings=RefineSettings(**ctx.refine),
+                                seen_gaits={c.gait for c in candidates})
     new = [o for o, _ in proposals]
     new_records = cache.rollout_batch(new, spec)
     best = ranking.order[0]

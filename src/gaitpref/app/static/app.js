@@ -379,7 +379,7 @@ function showResultInfo(r) {
   details.innerHTML = "";
   const add = (k, v) => details.append(el("dt", { text: k }), el("dd", { text: v }));
   add("Agreement with your ranking", r.accuracy === null || r.accuracy === undefined ? "n/a (only ties)" :
-    `${pct(r.accuracy)} of the pairs you ordered come out in your order`);
+    `${pct(r.accuracy)} of the pairs you ordered: the learned speed, head angle and gait are nearer the one you put first`);
   add("Fit loss", r.loss.toFixed(3));
   add("Gait weights", Object.entries(r.gait_weights).map(([g, w]) => `${g} ${w.toFixed(2)}`).join(", "));
   if (r.gait_probabilities) add("Gait probabilities", Object.entries(r.gait_probabilities).map(([g, p]) => `${g} ${pct(p)}`).join(", "));
