@@ -7,14 +7,15 @@ import torch
 import torch.nn.functional as F
 
 from gaitpref.errors import ConfigError, RankingError, TrajectoryError
-from gaitpref.preference.learner import LearnConfig, features_from_records, fit_sets, learn, prior_centre
+from gaitpref.preference.learner import (LearnConfig, features_from_records, fit_sets, learn, prior_centre,
+                                         shown_agreement, trajectory_means)
 from gaitpref.preference.objective import Objective, RankingData
 from gaitpref.preference.posterior import (describe_gait_belief, gait_prior, gait_probabilities,
                                            laplace_sd, log_evidence)
 from gaitpref.preference.ranking import RankedSet, parse_ranking
 from gaitpref.preference.segments import SegmentSpec
 from gaitpref.task.envelope import gait_bounds
-from gaitpref.task.omega import GAITS, LOWER, UPPER
+from gaitpref.task.omega import GAITS, LOWER, UPPER, Omega
 from gaitpref.task.reward import reward
 
 RANKING = "2,0=1,3"
@@ -292,3 +293,43 @@ def test_the_evidence_weighs_how_consistent_the_person_was(small_records):
         or sharp.temperature_probabilities[0] > soft.temperature_probabilities[0]
     one = learn(small_records, consistent, LearnConfig(temperatures=(0.3,)))
     assert one.temperature_probabilities == pytest.approx((1.0,))
+
+
+# The app case of issue 21: "a nervous rescue dog creeping forward" gave four candidates all
+# backward or standing; the person put the stand first and was shown a brisk retreat with
+# "100 % of the pairs in your order".
+NERVOUS = [Omega.make(-0.23, -0.16, "trot"), Omega.make(-0.25, -0.15, "bound"),
+           Omega.make(-0.032, -0.148, "trot"), Omega.make(-0.2, -0.12, "bound")]
+STAND_FIRST = "2,0,3,1"
+
+
+@pytest.fixture(scope="module")
+def nervous_records():
+    from gaitpref.rollout import RolloutSpec, rollout_batch
+
+    return rollout_batch(NERVOUS, RolloutSpec(seconds=3.0, seed=0))
+
+
+def test_a_ranking_with_the_stand_first_learns_a_stand_not_a_retreat(nervous_records):
+    ranking = parse_ranking(STAND_FIRST, 4)
+    stand, retreat = NERVOUS[2].velocity, NERVOUS[0].velocity
+    result = learn(nervous_records, ranking)
+    assert result.deployed.gait == "trot"
+    assert abs(result.deployed.velocity - stand) < 0.05  # measured 0.013 off the stand
+    # the cause: the stand trots cleaner than the retreat, which explains its place at any
+    # speed, so nothing in the ranking holds the speed; a prior centred on the candidates'
+    # mean pulled it back toward the retreats (measured -0.137 m/s)
+    drifted = learn(nervous_records, ranking, LearnConfig(prior_centre="mean"))
+    assert drifted.deployed.velocity < (stand + retreat) / 2 + 0.02
+
+
+def test_the_agreement_shown_does_not_read_full_for_a_retreat_the_stand_beat(nervous_records):
+    features, candidates, _ = features_from_records(nervous_records)
+    pairs = parse_ranking(STAND_FIRST, 4).pair_arrays()[0]
+    brisk_retreat = Omega.make(-0.23, -0.16, "trot")
+    whole = trajectory_means(features, torch.as_tensor(brisk_retreat.to_array()))
+    assert np.all(whole[pairs[:, 0]] > whole[pairs[:, 1]])  # whole returns: "100 %"
+    assert shown_agreement(features, candidates, pairs, brisk_retreat) <= 5 / 6
+    stand = Omega.make(-0.032, -0.15, "trot")
+    assert shown_agreement(features, candidates, pairs, stand) == 1.0
+    assert learn(nervous_records, parse_ranking(STAND_FIRST, 4)).agreement == 1.0

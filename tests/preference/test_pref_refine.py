@@ -83,3 +83,18 @@ def test_at_most_max_gait_alternatives_other_gaits():
     one = [o.gait for o, _ in next_candidates(belief, 5, seed=0)]  # default: the runner-up only
     assert two[:3] == ["trot", "pace", "bound"] and two[3:] == ["trot", "trot"]
     assert one[:2] == ["trot", "pace"] and one[2:] == ["trot"] * 3  # the runner-up only
+
+
+def test_every_gait_not_shown_yet_gets_a_probe_at_the_learned_speed_and_pitch():
+    sure = _belief(v=0.4, probs=(0.98, 0.01, 0.01))  # the prior's belief alone: no evidence
+    out = [o for o, _ in next_candidates(sure, 4, seed=0, seen_gaits={"trot"})]
+    assert out[:3] == [Omega.make(0.4, 0.1, "trot"), Omega.make(0.4, 0.1, "pace"),
+                       Omega.make(0.25, 0.1, "bound")]  # the bound as fast as its envelope goes
+    assert out[3].gait == "trot"  # one slot still explores speed and pitch
+    # a gait shown and ranked low is ruled out by that ranking: no probe of it
+    out = [o.gait for o, _ in next_candidates(sure, 4, seed=0, seen_gaits={"trot", "pace"})]
+    assert out == ["trot", "bound", "trot", "trot"]
+    # fewer slots than unseen gaits: the probes take them all
+    assert [o.gait for o, _ in next_candidates(sure, 2, seed=0, seen_gaits={"trot"})] == ["pace", "bound"]
+    off = RefineSettings(probe_unseen_gaits=False)
+    assert next_candidates(sure, 4, seed=0, settings=off, seen_gaits={"trot"}) == next_candidates(sure, 4, seed=0)
