@@ -310,17 +310,21 @@ def nervous_records():
     return rollout_batch(NERVOUS, RolloutSpec(seconds=3.0, seed=0))
 
 
-def test_a_ranking_with_the_stand_first_learns_a_stand_not_a_retreat(nervous_records):
+def test_a_ranking_with_the_stand_first_stays_among_the_candidates(nervous_records):
     ranking = parse_ranking(STAND_FIRST, 4)
-    stand, retreat = NERVOUS[2].velocity, NERVOUS[0].velocity
+    speeds = [o.velocity for o in NERVOUS]
     result = learn(nervous_records, ranking)
     assert result.deployed.gait == "trot"
-    assert abs(result.deployed.velocity - stand) < 0.05  # measured 0.013 off the stand
-    # the cause: the stand trots cleaner than the retreat, which explains its place at any
-    # speed, so nothing in the ranking holds the speed; a prior centred on the candidates'
-    # mean pulled it back toward the retreats (measured -0.137 m/s)
-    drifted = learn(nervous_records, ranking, LearnConfig(prior_centre="mean"))
-    assert drifted.deployed.velocity < (stand + retreat) / 2 + 0.02
+    # the stand trots cleaner than the retreat, which explains its place at any speed, so the
+    # ranking leaves the speed to the prior: centred on the candidates' mean it lands between
+    # the stand and the retreat (measured -0.137 m/s), never beyond the candidates, and the
+    # agreement shown says so (measured 4 of 6) where whole returns read every pair as agreed
+    assert min(speeds) + 0.05 < result.deployed.velocity < max(speeds) - 0.05
+    assert result.accuracy == 1.0 and result.agreement <= 5 / 6
+    # centred on the person's favourite, the free speed stays at the stand
+    at_top = learn(nervous_records, ranking, LearnConfig(prior_centre="top"))
+    assert at_top.deployed.gait == "trot" and abs(at_top.deployed.velocity - NERVOUS[2].velocity) < 0.05
+    assert at_top.agreement == 1.0
 
 
 def test_the_agreement_shown_does_not_read_full_for_a_retreat_the_stand_beat(nervous_records):
@@ -332,4 +336,3 @@ def test_the_agreement_shown_does_not_read_full_for_a_retreat_the_stand_beat(ner
     assert shown_agreement(features, candidates, pairs, brisk_retreat) <= 5 / 6
     stand = Omega.make(-0.032, -0.15, "trot")
     assert shown_agreement(features, candidates, pairs, stand) == 1.0
-    assert learn(nervous_records, parse_ranking(STAND_FIRST, 4)).agreement == 1.0

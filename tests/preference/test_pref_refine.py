@@ -39,10 +39,11 @@ def test_uncertain_gaits_get_their_own_candidate_at_the_learned_speed_and_pitch(
 
 
 def test_spread_follows_the_uncertainty_within_limits():
-    s = RefineSettings()
+    s = RefineSettings(radius=1.5, max_velocity_step=0.25, max_pitch_step=0.15)  # inside the box
 
     def on_ellipse(sd_v, sd_p, step_v, step_p):
-        out = next_candidates(_belief(v=0.0, p=0.0, probs=(1.0, 0.0, 0.0), sd_v=sd_v, sd_p=sd_p), 7, seed=1)
+        out = next_candidates(_belief(v=0.0, p=0.0, probs=(1.0, 0.0, 0.0), sd_v=sd_v, sd_p=sd_p), 7,
+                              seed=1, settings=s)
         radius = [math.hypot(o.velocity / step_v, o.pitch / step_p) for o, _ in out[1:]]
         assert radius == pytest.approx([1.0] * 6, abs=0.03)  # 3 decimals of rounding
 
@@ -79,7 +80,8 @@ def test_belief_prefers_the_learners_gait_probabilities_where_stored():
 
 def test_at_most_max_gait_alternatives_other_gaits():
     belief = _belief(probs=(0.5, 0.3, 0.2))
-    two = [o.gait for o, _ in next_candidates(belief, 5, seed=0, settings=RefineSettings(max_gait_alternatives=2))]
+    wide = RefineSettings(min_gait_probability=0.1, max_gait_alternatives=2)
+    two = [o.gait for o, _ in next_candidates(belief, 5, seed=0, settings=wide)]
     one = [o.gait for o, _ in next_candidates(belief, 5, seed=0)]  # default: the runner-up only
     assert two[:3] == ["trot", "pace", "bound"] and two[3:] == ["trot", "trot"]
     assert one[:2] == ["trot", "pace"] and one[2:] == ["trot"] * 3  # the runner-up only

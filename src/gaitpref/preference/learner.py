@@ -38,7 +38,7 @@ __all__ = ["LearnConfig", "LearnResult", "fit", "fit_sets", "learn", "learn_sets
            "features_from_records", "trajectory_means"]
 
 
-PRIOR_CENTRES = ("top", "mean")
+PRIOR_CENTRES = ("mean", "top")
 
 
 @dataclass(frozen=True)
@@ -52,9 +52,13 @@ class LearnConfig:
     # (its likelihood too flat to move off the candidates' mean, dev 0.0097 vs top-1 0.0105);
     # (0.5, 0.1, 0.02) took it to 0.0065 with the gait right in every dev cell (docs/results)
     temperatures: tuple[float, ...] = (0.5, 0.1, 0.02)
-    # Gaussian prior on velocity and pitch, centred on the last ranking's top pick ("top") or
-    # on the candidates' mean ("mean"): see `prior_centre`
-    prior_centre: str = "top"
+    # Gaussian prior on velocity and pitch, centred on the candidates' mean ("mean") or on the
+    # last ranking's top pick ("top"; `prior_centre`). "top" keeps a speed the ranking leaves
+    # free at the person's favourite (issue 21's stand-first ranking: -0.045 m/s against
+    # -0.137), but the favourite is a noisy centre: paper's five, 5 seeds, LGPL deployed MSE
+    # n = 4 0.0040 against 0.0027, n = 8 0.0013 against 0.0007 (a rank-weighted mean
+    # 0.0028 / 0.0007, halfway 0.0031 / 0.0009; docs/results)
+    prior_centre: str = "mean"
     velocity_prior_sd: float = 0.29  # m/s
     pitch_prior_sd: float = 0.17  # rad
     gait_prior_count: float = 1.0  # pseudo-count added to each gait's number of candidates
@@ -252,9 +256,10 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
 
 
 def prior_centre(candidates: np.ndarray, sets: Sequence[RankedSet], rule: str) -> np.ndarray:
-    """The prior's centre (velocity, pitch): "top", the commanded velocity and pitch of the
-    last ranking's best group (its mean where the best tie), so that a direction the
-    comparisons leave unconstrained stays where the person pointed; "mean", the candidates'."""
+    """The prior's centre (velocity, pitch): "mean", the candidates' commanded velocity and
+    pitch averaged; "top", those of the last ranking's best group (averaged where the best
+    tie), so that a direction the comparisons leave unconstrained stays where the person
+    pointed."""
     if rule == "mean":
         return candidates[:, :2].mean(axis=0)
     last = sets[-1]
