@@ -23,13 +23,14 @@ SPECS = [SegmentSpec(k=50, stride=10), SegmentSpec(k=50, mode="random", samples=
          SegmentSpec(k=50, mode="all", max_batch=25_000)]  # "all": 100^2 per pair, 6 batches
 
 
-def _objective(records, spec, likelihood="bt", ranking=RANKING, sets=None, tau=0.3, centre=LearnConfig().prior_centre):
+def _objective(records, spec, likelihood="bt", ranking=RANKING, sets=None, tau=0.3,
+               centre=LearnConfig().prior_centre):
     """The objective of all three gaits at one temperature, as `fit_sets` builds it."""
     features, candidates, length = features_from_records(records)
     sets = sets or [RankedSet.whole(parse_ranking(ranking, len(records)))]
     data = RankingData(sets, len(records), length, spec, seed=0)
-    return Objective(features, data, range(3), prior_centre(candidates, sets, centre), (0.29, 0.17),
-                     likelihood, tau), features, data
+    mu = prior_centre(candidates, sets, centre)
+    return Objective(features, data, range(3), mu, (0.29, 0.17), likelihood, tau), features, data
 
 
 def _reference_energy(obj, features, data, x, likelihood, tau=0.3):

@@ -97,6 +97,7 @@ def test_every_gait_not_shown_yet_gets_a_probe_at_the_learned_speed_and_pitch():
     out = [o.gait for o, _ in next_candidates(sure, 4, seed=0, seen_gaits={"trot", "pace"})]
     assert out == ["trot", "bound", "trot", "trot"]
     # fewer slots than unseen gaits: the probes take them all
-    assert [o.gait for o, _ in next_candidates(sure, 2, seed=0, seen_gaits={"trot"})] == ["pace", "bound"]
+    two = next_candidates(sure, 2, seed=0, seen_gaits={"trot"})
+    assert [o.gait for o, _ in two] == ["pace", "bound"]
     off = RefineSettings(probe_unseen_gaits=False)
     assert next_candidates(sure, 4, seed=0, settings=off, seen_gaits={"trot"}) == next_candidates(sure, 4, seed=0)

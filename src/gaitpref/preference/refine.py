@@ -81,9 +81,9 @@ class RefineSettings:
     probe_unseen_gaits: bool = True  # every gait not shown yet gets a probe (rule 2)
     # ellipse radii in Laplace sds, and the steps' limits: round two's points far enough apart
     # that their order is decided by speed and pitch, not by near-ties in the rest of the
-    # return (paper's five, n = 8, 5 seeds, min_gait_probability 0.99, lgpl-refine deployed MSE: radius 1.0 with steps
-    # up to 0.25 m/s / 0.15 rad 0.00108, 1.5 0.00094, 2.5 with steps up to 0.4 / 0.24 0.00085;
-    # steps up to 0.15 / 0.09 0.00158)
+    # return (paper's five, n = 8, 5 seeds, min_gait_probability 0.99, lgpl-refine deployed
+    # MSE: radius 1.0 with steps up to 0.25 m/s / 0.15 rad 0.00108, 1.5 0.00094, 2.5 with
+    # steps up to 0.4 / 0.24 0.00085; steps up to 0.15 / 0.09 0.00158)
     radius: float = 2.5
     min_velocity_step: float = 0.05  # m/s: closer than this a person cannot tell them apart
     min_pitch_step: float = 0.04  # rad (about 2 degrees)
@@ -106,7 +106,8 @@ def next_candidates(belief: Belief, n: int, seed: int = 0,
     centre = belief.omega.deployed()
     probs = np.asarray(belief.gait_probabilities, dtype=np.float64)
     by_belief = [GAITS[int(g)] for g in np.argsort(-probs, kind="stable")]
-    seen = set(GAITS if seen_gaits is None or not s.probe_unseen_gaits else seen_gaits) | {centre.gait}
+    shown = GAITS if seen_gaits is None or not s.probe_unseen_gaits else seen_gaits
+    seen = set(shown) | {centre.gait}
     unseen = [g for g in by_belief if g not in seen]
     probes = [(_omega(centre.velocity, centre.pitch, g, s.decimals),
                f"learned, {GAIT_WORDS[g]} instead (not shown yet)") for g in unseen]
