@@ -146,3 +146,27 @@ def test_report_aggregates_per_seed_task_means_and_states_the_acceptance_ratios(
     lines = acceptance_lines(rows, (4,))
     assert "| n = 4: LGPL / top-1, deployed MSE | 0.50 | <= 0.70 |" in lines
     assert "| n = 4: gait accuracy LGPL vs top-1 | 1.000 vs 0.750 | LGPL >= top-1 |" in lines
+
+
+UNSUGGESTED = ("sniffing_pace", "shy_pace", "stalking_bound")  # dev tasks added by issue 21
+
+
+def test_dev_tasks_whose_gait_the_prior_never_shows_are_shown_it_in_round_two(tmp_path):
+    from gaitpref.study.methods import group_context, refine_rounds
+    from gaitpref.study.runner import StudyConfig
+    from gaitpref.study.tasks import load_tasks
+    from gaitpref.task.omega import GAITS
+
+    tasks = {t.name: t for t in load_tasks("dev")}
+    config = StudyConfig(methods=("lgpl-refine",), seconds=2.0, cache=tmp_path)
+    for name in UNSUGGESTED:
+        task = tasks[name]
+        ctx = group_context(task, 0, config)
+        for seed in range(5):
+            shown = {c.gait for c in ctx.language.propose(task.description, 4, seed=seed)}
+            assert task.omega.gait not in shown, (name, seed, shown)
+    task = tasks["stalking_bound"]
+    first, second = refine_rounds(task, 8, 0, group_context(task, 0, config))
+    bound = GAITS.index("bound")
+    # the gait prior counts the candidates' gaits: round two's has a bound among them
+    assert second.gait_prior[bound] > first.gait_prior[bound]
