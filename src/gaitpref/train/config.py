@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gaitpref.config import build
 from gaitpref.errors import ConfigError
+from gaitpref.files import load_toml
 from gaitpref.robot import model as robot_model
 from gaitpref.sim.vec_env import Randomisation
 
@@ -44,7 +46,14 @@ class EnvSettings:
         friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02, kp_range=(0.9, 1.1),
         kd_range=(0.8, 1.4), max_latency_s=0.004))
     obs_noise: float = 1.0  # x the robot's training observation noise (0: none)
-    imu_latency_p: float = 0.5  # chance per episode that the IMU reading is one step old
+    imu_latency_p: float = 0.5  # chance that the IMU reading is one step old (per `latency_draw`)
+    # chance at each control step that the motors get the previous step's targets: the robot's
+    # training draws a one-tick action delay with p = 0.8 at every tick (pupper-v3.md section
+    # 6) and the harness, and so the acceptance, runs it so; 0: only randomisation.max_latency_s
+    action_latency_p: float = 0.0
+    # "episode": one IMU-latency draw per episode; "step": a draw at every control step, the
+    # robot's way (and the harness's), with action_latency_p drawn per step alike
+    latency_draw: str = "episode"
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
     velocity_bonus_sigma: float = 0.1  # m/s
@@ -100,6 +109,10 @@ class DaggerSettings:
     # set from their settled samples and fitting starts: the start-up second alone gives
     # spreads 1.1-1.8x narrower than walking does
     normalise_after_iterations: int = 4
+    # the gait controller's settings for the teacher: "" its defaults, or the name of a file
+    # of ControllerConfig overrides in gaitpref/train/teachers/ (`teacher_config`), e.g.
+    # "robot_latency": tuned to hold its gaits through the robot's one-tick action delay
+    teacher: str = ""
 
 
 @dataclass(frozen=True)
@@ -143,14 +156,12 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
-        return _build(cls(), data, "")
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> "TrainConfig":
+        return build(cls(), data, source)
 
     @classmethod
     def from_toml(cls, path: Path | str) -> "TrainConfig":
-        from gaitpref.files import load_toml
-
-        return cls.from_dict(load_toml(path, "config file"))
+        return cls.from_dict(load_toml(path, "config file"), str(path))
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -175,8 +186,11 @@ class TrainConfig:
             raise ConfigError(f"gait_odds must be three non-negative numbers, not all 0, got {list(odds)}")
         if self.policy.history < 1:
             raise ConfigError(f"policy.history must be >= 1, got {self.policy.history}")
-        if not 0 <= self.env.imu_latency_p <= 1:
-            raise ConfigError(f"env.imu_latency_p must be in [0, 1], got {self.env.imu_latency_p}")
+        for name in ("imu_latency_p", "action_latency_p"):
+            if not 0 <= getattr(self.env, name) <= 1:
+                raise ConfigError(f"env.{name} must be in [0, 1], got {getattr(self.env, name)}")
+        if self.env.latency_draw not in ("episode", "step"):
+            raise ConfigError(f"env.latency_draw must be episode or step, got {self.env.latency_draw!r}")
         d = self.dagger
         if not (0 <= d.beta_end <= 1 and 0 <= d.beta_start <= 1) or d.buffer_size < d.batch_size:
             raise ConfigError("dagger: betas must be in [0, 1] and buffer_size >= batch_size")
@@ -184,6 +198,7 @@ class TrainConfig:
             raise ConfigError(f"dagger.mixing must be step or robot, got {d.mixing!r}")
         if d.store_every < 1 or d.normalise_after_iterations < 0:
             raise ConfigError("dagger: store_every must be >= 1 and normalise_after_iterations >= 0")
+        teacher_config(d.teacher)  # an unknown teacher is refused before any training
         if not 0 < d.learning_rate_end <= d.learning_rate:
             raise ConfigError(f"dagger: learning_rate_end must be in (0, learning_rate], got {d.learning_rate_end}")
         return self
@@ -216,48 +231,28 @@ def _check_numbers(config, where: str) -> None:
             raise ConfigError(f"config key {key!r} must not be negative, got {value!r}")
 
 
-def _build(defaults, data: Any, where: str):
-    """`defaults` (a dataclass instance) with the fields `data` sets; sections nest."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"config section [{where or 'top'}] must be a table")
-    fields = {f.name for f in dataclasses.fields(defaults)}
-    unknown = sorted(set(data) - fields)
+TEACHERS_DIR = Path(__file__).with_name("teachers")
+
+
+def teacher_names() -> list[str]:
+    return sorted(p.stem for p in TEACHERS_DIR.glob("*.json"))
+
+
+def teacher_config(name: str):
+    """The gait controller's settings for the DAgger teacher `name` ("": the defaults): its
+    file's ControllerConfig overrides (each a number or a (trot, pace, bound) list)."""
+    import json
+
+    from gaitpref.policies.controller import ControllerConfig
+
+    if not name:
+        return ControllerConfig()
+    if name not in teacher_names():
+        raise ConfigError(f"dagger.teacher {name!r} unknown; expected one of {', '.join(teacher_names())} or \"\"")
+    overrides = json.loads((TEACHERS_DIR / f"{name}.json").read_text())
+    fields = {f.name for f in dataclasses.fields(ControllerConfig)}
+    unknown = sorted(set(overrides) - fields)
     if unknown:
-        raise ConfigError(f"unknown config key {(where + '.' if where else '') + unknown[0]!r}")
-    values = {}
-    for name, value in data.items():
-        default = getattr(defaults, name)
-        key = f"{where}.{name}" if where else name
-        if dataclasses.is_dataclass(default):
-            values[name] = _build(default, value, key)
-        else:
-            values[name] = _coerce(value, default, key)
-    return dataclasses.replace(defaults, **values)
-
-
-def _coerce(value: Any, default: Any, key: str) -> Any:
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"config key {key!r} must be true or false")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"config key {key!r} must be an integer")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"config key {key!r} must be a number")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"config key {key!r} must be a string")
-        return value
-    if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)) or (default and len(value) != len(default) and key.endswith(("range", "odds"))):
-            raise ConfigError(f"config key {key!r} must be a list like {list(default)}")
-        kind = type(default[0]) if default else float
-        try:
-            return tuple(kind(v) for v in value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"config key {key!r} must be a list of numbers") from None
-    return value
+        raise ConfigError(f"teacher {name!r}: unknown controller setting {unknown[0]!r}")
+    return dataclasses.replace(ControllerConfig(), **{k: tuple(v) if isinstance(v, list) else v
+                                                      for k, v in overrides.items()})
