@@ -7,14 +7,15 @@ import torch
 import torch.nn.functional as F
 
 from gaitpref.errors import ConfigError, RankingError, TrajectoryError
-from gaitpref.preference.learner import LearnConfig, features_from_records, fit_sets, learn
+from gaitpref.preference.learner import (LearnConfig, features_from_records, fit_sets, learn, prior_centre,
+                                         shown_agreement, trajectory_means)
 from gaitpref.preference.objective import Objective, RankingData
 from gaitpref.preference.posterior import (describe_gait_belief, gait_prior, gait_probabilities,
                                            laplace_sd, log_evidence)
 from gaitpref.preference.ranking import RankedSet, parse_ranking
 from gaitpref.preference.segments import SegmentSpec
 from gaitpref.task.envelope import gait_bounds
-from gaitpref.task.omega import GAITS, LOWER, UPPER
+from gaitpref.task.omega import GAITS, LOWER, UPPER, Omega
 from gaitpref.task.reward import reward
 
 RANKING = "2,0=1,3"
@@ -22,13 +23,14 @@ SPECS = [SegmentSpec(k=50, stride=10), SegmentSpec(k=50, mode="random", samples=
          SegmentSpec(k=50, mode="all", max_batch=25_000)]  # "all": 100^2 per pair, 6 batches
 
 
-def _objective(records, spec, likelihood="bt", ranking=RANKING, sets=None, tau=0.3):
+def _objective(records, spec, likelihood="bt", ranking=RANKING, sets=None, tau=0.3,
+               centre=LearnConfig().prior_centre):
     """The objective of all three gaits at one temperature, as `fit_sets` builds it."""
     features, candidates, length = features_from_records(records)
     sets = sets or [RankedSet.whole(parse_ranking(ranking, len(records)))]
     data = RankingData(sets, len(records), length, spec, seed=0)
-    return Objective(features, data, range(3), candidates[:, :2].mean(0), (0.29, 0.17),
-                     likelihood, tau), features, data
+    mu = prior_centre(candidates, sets, centre)
+    return Objective(features, data, range(3), mu, (0.29, 0.17), likelihood, tau), features, data
 
 
 def _reference_energy(obj, features, data, x, likelihood, tau=0.3):
@@ -138,8 +140,9 @@ def test_laplace_evidence_of_a_gaussian_is_exact():
 
 
 def test_gait_probabilities_agree_with_numerical_integration(small_records):
-    """Laplace's P(gait) against the evidence integrated on a fine grid over the box."""
-    obj, features, data = _objective(small_records, SPECS[0], "bt", ranking="0,2,3,1")
+    """Laplace's P(gait) against the evidence integrated on a fine grid over the box (the prior
+    centred inside the bound's envelope, so that no gait's mass sits at its envelope's edge)."""
+    obj, features, data = _objective(small_records, SPECS[0], "bt", ranking="0,2,3,1", centre="mean")
     v = torch.linspace(LOWER[0], UPPER[0], 81, dtype=torch.float64)
     p = torch.linspace(LOWER[1], UPPER[1], 61, dtype=torch.float64)
     grid = torch.stack(torch.meshgrid(v, p, indexing="ij"), dim=-1).reshape(-1, 2)
@@ -148,7 +151,7 @@ def test_gait_probabilities_agree_with_numerical_integration(small_records):
     log_z = torch.logsumexp(-energies, dim=0) + math.log(cell)
     quadrature = torch.softmax(log_z, dim=0).numpy()
     result = fit_sets(features, data.sets, features_from_records(small_records)[1],
-                      LearnConfig(segments=SPECS[0], temperatures=(0.3,),
+                      LearnConfig(segments=SPECS[0], temperatures=(0.3,), prior_centre="mean",
                                   gait_prior_count=1e9))  # ~uniform gait prior: evidence only
     assert np.allclose(result.gait_probabilities, quadrature, atol=0.05)
 
@@ -291,3 +294,46 @@ def test_the_evidence_weighs_how_consistent_the_person_was(small_records):
         or sharp.temperature_probabilities[0] > soft.temperature_probabilities[0]
     one = learn(small_records, consistent, LearnConfig(temperatures=(0.3,)))
     assert one.temperature_probabilities == pytest.approx((1.0,))
+
+
+# The app case of issue 21: "a nervous rescue dog creeping forward" gave four candidates all
+# backward or standing; the person put the stand first and was shown a brisk retreat with
+# "100 % of the pairs in your order".
+NERVOUS = [Omega.make(-0.23, -0.16, "trot"), Omega.make(-0.25, -0.15, "bound"),
+           Omega.make(-0.032, -0.148, "trot"), Omega.make(-0.2, -0.12, "bound")]
+STAND_FIRST = "2,0,3,1"
+
+
+@pytest.fixture(scope="module")
+def nervous_records():
+    from gaitpref.rollout import RolloutSpec, rollout_batch
+
+    return rollout_batch(NERVOUS, RolloutSpec(seconds=3.0, seed=0))
+
+
+def test_a_ranking_with_the_stand_first_stays_among_the_candidates(nervous_records):
+    ranking = parse_ranking(STAND_FIRST, 4)
+    speeds = [o.velocity for o in NERVOUS]
+    result = learn(nervous_records, ranking)
+    assert result.deployed.gait == "trot"
+    # the stand trots cleaner than the retreat, which explains its place at any speed, so the
+    # ranking leaves the speed to the prior: centred on the candidates' mean it lands between
+    # the stand and the retreat (measured -0.137 m/s), never beyond the candidates, and the
+    # agreement shown says so (measured 4 of 6) where whole returns read every pair as agreed
+    assert min(speeds) + 0.05 < result.deployed.velocity < max(speeds) - 0.05
+    assert result.accuracy == 1.0 and result.agreement <= 5 / 6
+    # centred on the person's favourite, the free speed stays at the stand
+    at_top = learn(nervous_records, ranking, LearnConfig(prior_centre="top"))
+    assert at_top.deployed.gait == "trot" and abs(at_top.deployed.velocity - NERVOUS[2].velocity) < 0.05
+    assert at_top.agreement == 1.0
+
+
+def test_the_agreement_shown_does_not_read_full_for_a_retreat_the_stand_beat(nervous_records):
+    features, candidates, _ = features_from_records(nervous_records)
+    pairs = parse_ranking(STAND_FIRST, 4).pair_arrays()[0]
+    brisk_retreat = Omega.make(-0.23, -0.16, "trot")
+    whole = trajectory_means(features, torch.as_tensor(brisk_retreat.to_array()))
+    assert np.all(whole[pairs[:, 0]] > whole[pairs[:, 1]])  # whole returns: "100 %"
+    assert shown_agreement(features, candidates, pairs, brisk_retreat) <= 5 / 6
+    stand = Omega.make(-0.032, -0.15, "trot")
+    assert shown_agreement(features, candidates, pairs, stand) == 1.0

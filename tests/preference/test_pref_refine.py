@@ -39,10 +39,11 @@ def test_uncertain_gaits_get_their_own_candidate_at_the_learned_speed_and_pitch(
 
 
 def test_spread_follows_the_uncertainty_within_limits():
-    s = RefineSettings()
+    s = RefineSettings(radius=1.5, max_velocity_step=0.25, max_pitch_step=0.15)  # inside the box
 
     def on_ellipse(sd_v, sd_p, step_v, step_p):
-        out = next_candidates(_belief(v=0.0, p=0.0, probs=(1.0, 0.0, 0.0), sd_v=sd_v, sd_p=sd_p), 7, seed=1)
+        out = next_candidates(_belief(v=0.0, p=0.0, probs=(1.0, 0.0, 0.0), sd_v=sd_v, sd_p=sd_p), 7,
+                              seed=1, settings=s)
         radius = [math.hypot(o.velocity / step_v, o.pitch / step_p) for o, _ in out[1:]]
         assert radius == pytest.approx([1.0] * 6, abs=0.03)  # 3 decimals of rounding
 
@@ -79,7 +80,24 @@ def test_belief_prefers_the_learners_gait_probabilities_where_stored():
 
 def test_at_most_max_gait_alternatives_other_gaits():
     belief = _belief(probs=(0.5, 0.3, 0.2))
-    two = [o.gait for o, _ in next_candidates(belief, 5, seed=0, settings=RefineSettings(max_gait_alternatives=2))]
+    wide = RefineSettings(min_gait_probability=0.1, max_gait_alternatives=2)
+    two = [o.gait for o, _ in next_candidates(belief, 5, seed=0, settings=wide)]
     one = [o.gait for o, _ in next_candidates(belief, 5, seed=0)]  # default: the runner-up only
     assert two[:3] == ["trot", "pace", "bound"] and two[3:] == ["trot", "trot"]
     assert one[:2] == ["trot", "pace"] and one[2:] == ["trot"] * 3  # the runner-up only
+
+
+def test_every_gait_not_shown_yet_gets_a_probe_at_the_learned_speed_and_pitch():
+    sure = _belief(v=0.4, probs=(0.98, 0.01, 0.01))  # the prior's belief alone: no evidence
+    out = [o for o, _ in next_candidates(sure, 4, seed=0, seen_gaits={"trot"})]
+    assert out[:3] == [Omega.make(0.4, 0.1, "trot"), Omega.make(0.4, 0.1, "pace"),
+                       Omega.make(0.25, 0.1, "bound")]  # the bound as fast as its envelope goes
+    assert out[3].gait == "trot"  # one slot still explores speed and pitch
+    # a gait shown and ranked low is ruled out by that ranking: no probe of it
+    out = [o.gait for o, _ in next_candidates(sure, 4, seed=0, seen_gaits={"trot", "pace"})]
+    assert out == ["trot", "bound", "trot", "trot"]
+    # fewer slots than unseen gaits: the probes take them all
+    two = next_candidates(sure, 2, seed=0, seen_gaits={"trot"})
+    assert [o.gait for o, _ in two] == ["pace", "bound"]
+    off = RefineSettings(probe_unseen_gaits=False)
+    assert next_candidates(sure, 4, seed=0, settings=off, seen_gaits={"trot"}) == next_candidates(sure, 4, seed=0)
