@@ -139,26 +139,8 @@ def main(argv: list[str] | None = None) -> int:
                       f"(n={args.n}, {args.seconds:g} s rollouts, {os.cpu_count()} cpus)", flush=True)
                 c.get("/api/model")
                 for run, description in enumerate(DESCRIPTIONS[:args.runs]):
-                    t0 = time.perf_counter()
-                    playing, data = streamed(c, "/api/sessions", {"description": description, "n": args.n})
-                    for cand in data["candidates"]:
-                        c.get(cand["poses_url"]).raise_for_status()
-                    t1 = time.perf_counter()
-                    ids = [cand["id"] for cand in data["candidates"]]
-                    # last best, first worst, the middle ones tied
-                    order = [[ids[-1]], ids[1:-1], [ids[0]]] if len(ids) > 2 else [[ids[1]], [ids[0]]]
-                    t2 = time.perf_counter()
-                    learned_playing, result = streamed(c, f"/api/sessions/{data['session_id']}/ranking",
-                                                       {"order": order})
-                    c.get(result["poses_url"]).raise_for_status()
-                    t3 = time.perf_counter()
-                    figures["candidates_playing_s"].append(playing)
-                    figures["learned_playing_s"].append(learned_playing)
-                    figures["candidates_s"].append(t1 - t0)
-                    figures["learn_s"].append(t3 - t2)
-                    print(f"run {run + 1} {description!r}: candidates playing {playing:.2f} s, whole "
-                          f"{t1 - t0:.2f} s; learned playing {learned_playing:.2f} s, whole "
-                          f"{t3 - t2:.2f} s", flush=True)
+                    for key, value in _api_run(c, description, args.n, run).items():
+                        figures[key].append(value)
                 page_figures = _page_runs(str(c.base_url).rstrip("/"), DESCRIPTIONS[:args.runs], args.n)
                 if page_figures is None:
                     figures["page_candidates_moving_s"] = figures["page_learned_moving_s"] = []
@@ -172,6 +154,28 @@ def main(argv: list[str] | None = None) -> int:
           "candidates_playing_s < 2.5, learned_playing_s < 1")
     print(" ".join(f"{k}={statistics.median(v):.3f}" if v else f"{k}=n/a" for k, v in figures.items()))
     return 0
+
+
+def _api_run(c, description: str, n: int, run: int) -> dict[str, float]:
+    """One session through the HTTP API: candidates, then a ranking and the learned result;
+    the seconds until each played and until each was whole."""
+    t0 = time.perf_counter()
+    playing, data = streamed(c, "/api/sessions", {"description": description, "n": n})
+    for cand in data["candidates"]:
+        c.get(cand["poses_url"]).raise_for_status()
+    t1 = time.perf_counter()
+    ids = [cand["id"] for cand in data["candidates"]]
+    # last best, first worst, the middle ones tied
+    order = [[ids[-1]], ids[1:-1], [ids[0]]] if len(ids) > 2 else [[ids[1]], [ids[0]]]
+    t2 = time.perf_counter()
+    learned_playing, result = streamed(c, f"/api/sessions/{data['session_id']}/ranking", {"order": order})
+    c.get(result["poses_url"]).raise_for_status()
+    t3 = time.perf_counter()
+    print(f"run {run + 1} {description!r}: candidates playing {playing:.2f} s, whole "
+          f"{t1 - t0:.2f} s; learned playing {learned_playing:.2f} s, whole "
+          f"{t3 - t2:.2f} s", flush=True)
+    return {"candidates_playing_s": playing, "learned_playing_s": learned_playing,
+            "candidates_s": t1 - t0, "learn_s": t3 - t2}
 
 
 def _page_runs(url: str, descriptions, n: int) -> dict[str, list[float]] | None:

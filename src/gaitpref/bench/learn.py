@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
     import torch
 
-    from gaitpref.preference.learner import LearnConfig, learn
+    from gaitpref.preference.learner import LearnConfig
     from gaitpref.preference.oracle import OracleUser
     from gaitpref.preference.segments import SegmentSpec
     from gaitpref.preference.synthetic import draw_candidates, draw_target
@@ -61,25 +61,35 @@ def main(argv: list[str] | None = None) -> int:
     config = LearnConfig(segments=SegmentSpec(k=args.k))
     last = None
     for n in sizes:
-        subset = records[:n]
-        ranking = OracleUser(target).rank(subset)
-        learn(subset, ranking, config)  # warm-up (first-call allocations, lazy imports)
-        times = []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            result = learn(subset, ranking, config)
-            times.append(time.perf_counter() - start)
-        median = float(np.median(times))
-        last = median
-        print(f"n={n} T={result.length} k={args.k} pairs={result.n_pairs} "
-              f"segment_comparisons={result.n_comparisons} iterations={result.iterations} "
-              f"evaluations={result.evaluations} median={median:.3f}s "
-              f"min={min(times):.3f}s max={max(times):.3f}s gait: {result.gait_belief}")
+        last = _timed_fits(records[:n], OracleUser(target), config, args.repeats, args.k)
     if last is not None and 12 in sizes:
         print(f"learn_seconds_n12={last:.4f}")
     elif last is not None:
         print(f"learn_seconds_n{sizes[-1]}={last:.4f}")
     return 0
+
+
+
+def _timed_fits(records, oracle, config, repeats: int, k: int) -> float:
+    """The median seconds of `repeats` fits of the oracle's ranking of `records` (after one
+    untimed warm-up fit: first-call allocations, lazy imports); prints the line for this n."""
+    import numpy as np
+
+    from gaitpref.preference.learner import learn
+
+    ranking = oracle.rank(records)
+    learn(records, ranking, config)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = learn(records, ranking, config)
+        times.append(time.perf_counter() - start)
+    median = float(np.median(times))
+    print(f"n={len(records)} T={result.length} k={k} pairs={result.n_pairs} "
+          f"segment_comparisons={result.n_comparisons} iterations={result.iterations} "
+          f"evaluations={result.evaluations} median={median:.3f}s "
+          f"min={min(times):.3f}s max={max(times):.3f}s gait: {result.gait_belief}")
+    return median
 
 
 if __name__ == "__main__":

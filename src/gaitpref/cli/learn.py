@@ -132,16 +132,24 @@ def run(args: argparse.Namespace) -> int:
                                         omega=result.deployed)
 
     if args.json:
-        out = result.to_dict()
-        out["uncertainty"] = {k: _finite(v) for k, v in out["uncertainty"].items()}
-        for g in out["gait_fits"]:
-            g.update(velocity_sd=_finite(g["velocity_sd"]), pitch_sd=_finite(g["pitch_sd"]))
-        out.update(rollouts=names, ranking=str(ranking), truncated_to=length if truncated else None,
-                   rollout_out=None if args.rollout_out is None else str(args.rollout_out),
-                   rollout_summary=rollout_summary)
-        print(json.dumps(out, indent=2))
-        return 0
+        print(json.dumps(_json_answer(result, names, ranking, length, truncated, args, rollout_summary), indent=2))
+    else:
+        _print_answer(result, ranking, config, length, truncated, args, rollout_summary)
+    return 0
 
+
+def _json_answer(result, names, ranking, length: int, truncated: bool, args, rollout_summary) -> dict:
+    out = result.to_dict()
+    out["uncertainty"] = {k: _finite(v) for k, v in out["uncertainty"].items()}
+    for g in out["gait_fits"]:
+        g.update(velocity_sd=_finite(g["velocity_sd"]), pitch_sd=_finite(g["pitch_sd"]))
+    out.update(rollouts=names, ranking=str(ranking), truncated_to=length if truncated else None,
+               rollout_out=None if args.rollout_out is None else str(args.rollout_out),
+               rollout_summary=rollout_summary)
+    return out
+
+
+def _print_answer(result, ranking, config, length: int, truncated: bool, args, rollout_summary) -> None:
     from gaitpref.task.omega import COMPONENTS, GAITS
 
     raw = result.omega
@@ -168,4 +176,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"rollout of the deployed omega written to {args.rollout_out}: mean velocity "
               f"{rollout_summary['mean_velocity']:.3f} m/s, mean pitch "
               f"{rollout_summary['mean_pitch']:.3f} rad, fell={rollout_summary['fell']}")
-    return 0

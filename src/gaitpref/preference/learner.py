@@ -189,43 +189,14 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
     objective = Objective(features, data, gait_of, mu, (config.velocity_prior_sd, config.pitch_prior_sd),
                           config.likelihood, tau_of, config.weights)
 
-    # one L-BFGS-B run per temperature, softest first, each starting from the one before: the
-    # sharper likelihoods start near their minimum, and no temperature's curvature shares a
-    # Hessian estimate with another's (one joint run of all nine rows took 47 iterations, 0.16 s
-    # at n = 12; this way 0.08 s: docs/results, `bench learn`)
-    order = sorted(range(len(temps)), key=lambda t: -temps[t])
-    x = torch.empty(len(gait_of), 2, dtype=DTYPE)
-    start = np.tile(mu, (len(GAITS), 1))
-    iterations = evaluations = 0
-    converged = True
-    for t in order:
-        rows = slice(t * len(GAITS), (t + 1) * len(GAITS))
-        # each gait's fit stays inside that gait's envelope (gaitpref.task.envelope)
-        found = minimise(lambda z, rows=rows: objective.value_and_grad(z, rows), start, *gait_bounds(),
-                         config.max_iter, config.tolerance)
-        x[rows] = found.x
-        start = found.x.numpy()
-        iterations += found.iterations
-        evaluations += found.evaluations
-        converged = converged and found.converged
+    x, iterations, evaluations, converged = _minimise_by_temperature(objective, temps, mu, config)
     energy, _ = objective.value_and_grad(x)
     hessians = objective.hessian(x)
     evidence = log_evidence(energy, hessians).numpy().reshape(len(temps), len(GAITS))
     prior = gait_prior(candidates, config.gait_prior_count)
     joint = gait_probabilities(np.log(prior)[None, :], evidence)  # (temps, gaits), sums to 1
     probs = joint.sum(axis=0)
-    x_np = x.numpy().reshape(len(temps), len(GAITS), 2)
-    sds = np.array([laplace_sd(h) for h in hessians]).reshape(len(temps), len(GAITS), 2)
-    energies = energy.numpy().reshape(len(temps), len(GAITS))
-    fits = []
-    for g, name in enumerate(GAITS):
-        w = joint[:, g] / max(joint[:, g].sum(), 1e-300)
-        mean = w @ x_np[:, g]
-        var = w @ (sds[:, g] ** 2 + (x_np[:, g] - mean) ** 2)
-        top = int(np.argmax(w))
-        log_z = float(np.logaddexp.reduce(evidence[:, g]))
-        fits.append(GaitFit(name, float(mean[0]), float(mean[1]), float(np.sqrt(var[0])),
-                            float(np.sqrt(var[1])), float(energies[top, g]), log_z))
+    fits = _gait_fits(x, hessians, energy, evidence, joint, len(temps))
     best = int(np.argmax(probs))
     best_row = int(np.argmax(joint[:, best])) * len(GAITS) + best
     deployed = Omega.make(*clip_into(fits[best].velocity, fits[best].pitch, GAITS[best]), GAITS[best])
@@ -253,6 +224,51 @@ def fit_sets(features: RewardFeatures, sets: Sequence[RankedSet], candidates: np
         n_rollouts=n, n_pairs=len(pairs), n_comparisons=data.comparisons.count, length=length,
         iterations=iterations, evaluations=evaluations, converged=converged,
         seconds=time.perf_counter() - start_time, config=config)
+
+
+def _minimise_by_temperature(objective: "Objective", temps: Sequence[float], mu: np.ndarray,
+                             config: LearnConfig) -> tuple[torch.Tensor, int, int, bool]:
+    """Every hypothesis' (velocity, pitch), rows gaits-fastest: one L-BFGS-B run per
+    temperature, softest first, each starting from the one before: the sharper likelihoods
+    start near their minimum, and no temperature's curvature shares a Hessian estimate with
+    another's (one joint run of all nine rows took 47 iterations, 0.16 s at n = 12; this way
+    0.08 s: docs/results, `bench learn`)."""
+    order = sorted(range(len(temps)), key=lambda t: -temps[t])
+    x = torch.empty(len(temps) * len(GAITS), 2, dtype=DTYPE)
+    start = np.tile(mu, (len(GAITS), 1))
+    iterations = evaluations = 0
+    converged = True
+    for t in order:
+        rows = slice(t * len(GAITS), (t + 1) * len(GAITS))
+        # each gait's fit stays inside that gait's envelope (gaitpref.task.envelope)
+        found = minimise(lambda z, rows=rows: objective.value_and_grad(z, rows), start, *gait_bounds(),
+                         config.max_iter, config.tolerance)
+        x[rows] = found.x
+        start = found.x.numpy()
+        iterations += found.iterations
+        evaluations += found.evaluations
+        converged = converged and found.converged
+    return x, iterations, evaluations, converged
+
+
+def _gait_fits(x: torch.Tensor, hessians, energy: torch.Tensor, evidence: np.ndarray, joint: np.ndarray,
+               n_temps: int) -> list["GaitFit"]:
+    """Per gait, its fit mixed over the temperatures by their posterior weight: the mean and
+    sd of (velocity, pitch) (each temperature's Laplace sd plus the spread of the means), the
+    energy of its most probable temperature and log Z over the temperatures."""
+    x_np = x.numpy().reshape(n_temps, len(GAITS), 2)
+    sds = np.array([laplace_sd(h) for h in hessians]).reshape(n_temps, len(GAITS), 2)
+    energies = energy.numpy().reshape(n_temps, len(GAITS))
+    fits = []
+    for g, name in enumerate(GAITS):
+        w = joint[:, g] / max(joint[:, g].sum(), 1e-300)
+        mean = w @ x_np[:, g]
+        var = w @ (sds[:, g] ** 2 + (x_np[:, g] - mean) ** 2)
+        top = int(np.argmax(w))
+        log_z = float(np.logaddexp.reduce(evidence[:, g]))
+        fits.append(GaitFit(name, float(mean[0]), float(mean[1]), float(np.sqrt(var[0])),
+                            float(np.sqrt(var[1])), float(energies[top, g]), log_z))
+    return fits
 
 
 def prior_centre(candidates: np.ndarray, sets: Sequence[RankedSet], rule: str) -> np.ndarray:
