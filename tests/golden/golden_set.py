@@ -16,8 +16,8 @@ rewards and terms for DAgger and PPO configs (noise, IMU and action latency, ran
 pushes and same-step resets on), a DAgger and a PPO trainer's first iterations (weights and
 log figures), resuming training/dagger3 (DAgger, then PPO from it, then PPO from PPO), the
 export of training/dagger3 to the robot's JSONs, the robot harness on them (latency,
-pushes, randomisation) and on the robot's published policy, and the reward's values and
-gradients in omega.
+pushes, randomisation) and on the robot's published policy, the reward's values and
+gradients in omega, one fit of the learner and one task's cells of the simulation study.
 """
 
 from __future__ import annotations
@@ -274,6 +274,36 @@ def reward_values_and_gradients() -> dict:
     return {"features": vars(feats), "terms": terms, "return": ret, "grad": grad}
 
 
+# a fit and a small study ---------------------------------------------------------------------
+def one_fit() -> dict:
+    """The learner on an oracle's ranking of four controller rollouts."""
+    from gaitpref.preference.learner import learn
+    from gaitpref.preference.oracle import OracleUser
+    from gaitpref.rollout import RolloutSpec, rollout_batch
+    from gaitpref.task.omega import Omega
+
+    records = rollout_batch(_omegas()[:4], RolloutSpec(seconds=3.0, seed=2))
+    result = learn(records, OracleUser(Omega.make(0.1, 0.05, "trot")).rank(records))
+    return {"omega": result.omega.to_array(), "deployed": result.deployed.to_array(),
+            "gait_probabilities": result.gait_probabilities, "loss": result.loss,
+            "data_loss": result.data_loss, "accuracy": result.accuracy, "agreement": result.agreement,
+            "uncertainty": result.uncertainty, "iterations": result.iterations,
+            "fits": [[g.velocity, g.pitch, g.velocity_sd, g.pitch_sd, g.energy, g.log_evidence]
+                     for g in result.gait_fits]}
+
+
+def small_study() -> dict:
+    """One task's cells of the simulation study (lgpl, lgpl-refine, top-1; n = 4, one seed,
+    3 s rollouts, offline prior): every figure of its rows."""
+    from gaitpref.study.runner import StudyConfig, run_cells
+    from gaitpref.study.tasks import load_tasks
+
+    task = load_tasks()[0]
+    config = StudyConfig(methods=("lgpl", "lgpl-refine", "top1"), n_values=(4,), seeds=1, seconds=3.0)
+    rows, _ = run_cells(task, 4, 0, config.methods, config)
+    return {f"{row['method']}": {k: v for k, v in row.items() if k not in ("task", "method")} for row in rows}
+
+
 ENTRIES: dict[str, tuple[bool, Callable[[], dict]]] = {
     # name: (fast, compute)
     "controller/nominal": (True, lambda: controller_rollouts("nominal")),
@@ -294,6 +324,8 @@ ENTRIES: dict[str, tuple[bool, Callable[[], dict]]] = {
     "harness/dagger3": (False, lambda: harness("dagger3")),
     "harness/published": (True, lambda: harness("published")),
     "reward": (True, reward_values_and_gradients),
+    "learner/fit": (True, one_fit),
+    "study/small": (False, small_study),
 }
 
 
