@@ -103,10 +103,10 @@ def run(args: argparse.Namespace) -> int:
 
     n = len(args.rollouts)
     ranking = parse_ranking(args.ranking, n).check_informative()  # before loading anything heavy
-    config = _config(args)
     if args.seconds is not None and not 0.1 <= args.seconds <= 600:
         raise ConfigError(f"--seconds must be between 0.1 and 600, got {args.seconds:g}")
-    records = _load(list(args.rollouts))  # each validated by load_record
+    records = _load(list(args.rollouts))  # each validated by load_record; no torch yet
+    config = _config(args)  # imports the learner (torch, scipy: seconds)
     if args.rollout_out is not None:
         prepare_output_dir(args.rollout_out, "--rollout-out")
 
