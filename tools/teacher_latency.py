@@ -53,11 +53,11 @@ def run(configs: list[ControllerConfig], gaits=GAITS, seed: int = 0, action_late
     env_settings = EnvSettings(action_latency_p=action_latency, latency_draw="step", push_interval_s=0.0,
                                obs_noise=0.0, randomisation=Randomisation(), omega_resample_s=0.0,
                                episode_seconds=seconds + SETTLE_S + 1.0)
-    env = PupperTrainEnv(TrainConfig(num_envs=n, seed=seed).replace(env=env_settings))
+    config = TrainConfig(num_envs=n, seed=seed).replace(env=env_settings)
+    env = PupperTrainEnv(config, teacher=GroupedController(configs, per, config.env.control_dt))
     try:
         env.omega[:] = np.array([o.to_array() for o in omegas] * len(configs))
         env.env.set_omega(env.omega)
-        env._teacher = GroupedController(configs, per, env.dt)
         commanded = env.omega.copy()
         first_fall = np.full(n, np.iinfo(np.int64).max)
         steps = {"contacts": [], "time": [], "forward_velocity": [], "pitch": []}

@@ -74,7 +74,9 @@ NOISE = {"ang_vel": 0.1, "gravity": 0.05, "joint": 0.05, "last_action": 0.01}
 
 class PupperTrainEnv(_RslVecEnv):
     def __init__(self, config: TrainConfig, seed: int | None = None,
-                 spaces: dict[str, ActionSpace] = ACTION_SPACES):
+                 spaces: dict[str, ActionSpace] = ACTION_SPACES, teacher=None):
+        """`teacher`: what `teacher_targets` asks (anything with the gait controller's `act`);
+        None: the gait controller with the config's `[dagger] teacher` settings."""
         self.config = config
         self.spaces = dict(spaces)
         e = config.env
@@ -105,7 +107,7 @@ class PupperTrainEnv(_RslVecEnv):
         self._prev_targets = np.tile(robot.DEFAULT_POSE, (n, 1))  # what a delayed step applies
         self.dt = self.env.control_dt
         self.gait_match = RunningGaitMatch(n, self.dt)
-        self._teacher = None
+        self._teacher = teacher
         self._start_episodes(np.arange(n))
         self._push_frames()
         self.episode_length_buf = torch.zeros(n, dtype=torch.long)
