@@ -5,7 +5,7 @@ old with p = 0.5; no noise, pushes or randomisation. Per gait over its envelope 
 the mean contact agreement (whole-run best shift, after the first second), the worst cell's,
 and the velocity and pitch errors.
 
-usage: tools/teacher_latency.py [--action-latency P] [--seed N] [--config FILE.json]
+usage: tools/teacher_latency.py [--action-latency P] [--seed N] [--config FILE.json] [--feet]
 (--config: ControllerConfig overrides, as tools/tune_controller.py writes them)."""
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from gaitpref.policies.controller import ControllerConfig, GaitController
 from gaitpref.policies.pupper import gait_index
 from gaitpref.robot import model as robot
 from gaitpref.sim.vec_env import Randomisation
-from gaitpref.task.gaits import gait_margin, gait_match
+from gaitpref.task.gaits import PATTERNS, best_shift, gait_margin, gait_match
 from gaitpref.task.omega import GAITS
 from gaitpref.train.config import EnvSettings, TrainConfig
 from gaitpref.train.env import SETTLE_S, PupperTrainEnv
@@ -76,8 +76,13 @@ def run(configs: list[ControllerConfig], gaits=GAITS, seed: int = 0, action_late
         if first_fall[i] < len(arrays["time"]):
             cells.append(None)
             continue
-        match = gait_match(arrays["contacts"][start:, i], arrays["time"][start:, i])
+        contacts, time_s = arrays["contacts"][start:, i], arrays["time"][start:, i]
+        match = gait_match(contacts, time_s)
+        pattern = PATTERNS[gait]
+        desired = pattern.contacts(pattern.phase_at(time_s) + best_shift(contacts, time_s, gait))
         cells.append({"gait": gait, "agreement": match[gait], "margin": gait_margin(match, gait),
+                      "duty": contacts.mean(axis=0), "extra": ((contacts == 1) & (desired == 0)).mean(axis=0),
+                      "missed": ((contacts == 0) & (desired == 1)).mean(axis=0),
                       "vel_err": abs(arrays["forward_velocity"][start:, i].mean() - commanded[i, 0]),
                       "pitch_err": abs(arrays["pitch"][start:, i].mean() - commanded[i, 1])})
     return [cells[c * per:(c + 1) * per] for c in range(len(configs))]
@@ -103,11 +108,20 @@ def main() -> int:
     ap.add_argument("--action-latency", type=float, default=0.8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--config", help="JSON ControllerConfig overrides")
+    ap.add_argument("--feet", action="store_true",
+                    help="also each cell's per-foot (FR FL BR BL) stance share, and the shares of the run a foot "
+                         "was down where the pattern (at its best shift) has it up (extra) and up where it has it "
+                         "down (missed)")
     args = ap.parse_args()
     cells = run([load_overrides(args.config)], seed=args.seed, action_latency=args.action_latency)[0]
     for gait in GAITS:
-        mine = [c for c, o in zip(cells, grid_omegas()) if o.gait == gait]
-        print(f"{gait}: {summary(mine)}")
+        mine = [(c, o) for c, o in zip(cells, grid_omegas()) if o.gait == gait]
+        print(f"{gait}: {summary([c for c, _ in mine])}")
+        for cell, omega in mine if args.feet else ():
+            figures = "fell" if cell is None else (
+                f"agreement {cell['agreement']:.3f}  " + "  ".join(
+                    f"{key} {np.array2string(cell[key], precision=2)}" for key in ("duty", "extra", "missed")))
+            print(f"  v {omega.velocity:+.2f} pitch {omega.pitch:+.2f}: {figures}")
     return 0
 
 

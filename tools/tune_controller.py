@@ -53,7 +53,8 @@ SCALE_FLOOR = {"swing_overshoot": 0.3, "swing_overshoot_backward": 0.3, "stance_
                "duty_drop_at_max_speed": 0.05, "pitch_rate_feedback": 0.002, "roll_rate_feedback": 0.002,
                "velocity_feedforward": 0.2, "yaw_torque_gain": 0.3, "crouch_at_max_pitch": 0.01,
                "crouch_at_max_nose_down": 0.01, "pitch_wave": 0.02, "rear_push": 0.3,
-               "drive_force_nose_down": 5.0, "foot_offset_x": 0.01}
+               "drive_force_nose_down": 5.0, "foot_offset_x": 0.01,
+               "rear_touchdown_extra": 0.1, "rear_lead": 0.03}
 
 
 def cells(gait: str) -> list[tuple[Omega, bool]]:

@@ -125,6 +125,50 @@ def test_ppo_starts_from_the_student_and_resumes(trained_checkpoint, tmp_path):
         resumed.close()
 
 
+def test_the_anchor_pulls_ppo_toward_the_student_it_started_from_and_resumes_with_it(trained_checkpoint, tmp_path):
+    """[ppo] anchor_coef: the anchor is the DAgger student; its pull shrinks the actor's
+    pre-tanh distance to it on the same states; its coefficient decays linearly; a resumed PPO
+    run keeps the anchor it started from, not its own actor."""
+    cfg = saved_config(trained_checkpoint).replace(algorithm="ppo", total_steps=128 + 8 * 8, save_interval=1)
+    cfg = cfg.replace(ppo=cfg.ppo.__class__(num_steps_per_env=8, num_learning_epochs=1, num_mini_batches=2,
+                                            anchor_coef=20.0, anchor_decay_iterations=4, anchor_batches=2))
+    student = PupperPolicy.load(trained_checkpoint / "policy.pt").net
+    trainer = make_trainer(cfg, tmp_path, resume=trained_checkpoint, progress=False)
+    try:
+        for k, v in student.mlp.state_dict().items():
+            torch.testing.assert_close(trainer.anchor.state_dict()[k], v)
+        inputs = trainer.env.get_observations()["actor"]
+        actor = trainer.alg.actor
+        with torch.no_grad():
+            for p in actor.mlp.parameters():
+                p.add_(0.05 * torch.randn_like(p))
+
+        def distance() -> float:
+            with torch.no_grad():
+                x = actor.obs_normalizer(inputs)
+                return float(torch.nn.functional.huber_loss(actor.mlp(x), trainer.anchor(x)))
+
+        before = distance()
+        for _ in range(5):
+            trainer._pull_to_anchor(inputs)
+        assert distance() < 0.7 * before
+        assert trainer.anchor_coef() == 20.0
+        figures = trainer.learn()
+        assert math.isfinite(figures["loss_anchor"]) and figures["anchor_coef"] == 20.0
+        assert trainer.anchor_coef() == 15.0  # one PPO iteration of four
+    finally:
+        trainer.close()
+    resumed = make_trainer(saved_config(tmp_path).replace(total_steps=128 + 8 * 8 * 2), tmp_path, resume=tmp_path,
+                           progress=False)
+    try:
+        for k, v in student.mlp.state_dict().items():
+            torch.testing.assert_close(resumed.anchor.state_dict()[k], v)
+        assert not all(torch.equal(v, resumed.alg.actor.mlp.state_dict()[k]) for k, v in student.mlp.state_dict().items())
+        assert resumed.anchor_coef() == 15.0
+    finally:
+        resumed.close()
+
+
 def test_a_robot_that_does_not_reset_sees_exactly_its_own_last_frames(tiny_config):
     """While its neighbours reset, robot 0's history is its own last H frames, newest first,
     each pushed once: its IMU one step late (lagged robot), its joints and last action now."""

@@ -58,6 +58,8 @@ class ControllerConfig:
     crouch_at_max_nose_down: PerGait = (0.0344, 0.02, 0.02)
     lift: PerGait = (0.0237, 0.0477, 0.0292)  # m, swing height (docs/controller.md#lift)
     touchdown_early: PerGait = (0.169, 0.0, 0.0)  # share of the swing (docs/controller.md#touchdown_early)
+    rear_touchdown_extra: PerGait = 0.0  # share of the swing (docs/controller.md#rear_touchdown_extra)
+    rear_lead: PerGait = 0.0  # cycles (docs/controller.md#rear_lead)
     stroke_shift_per_speed: PerGait = (0.0479, 0.0, 0.0)  # m per m/s (docs/controller.md#stroke_shift_per_speed)
     ramp_s: float = 0.5  # s (docs/controller.md#ramp_s)
     speed_integral_gain: PerGait = 3.0  # 1/s (docs/controller.md#speed_integral_gain)
@@ -199,7 +201,8 @@ class GaitController:
         c.speed_fraction = c.v_cmd / MAX_SPEED
         c.stance_ratio = _STANCE[c.gait] - s.duty_drop_at_max_speed * np.abs(c.speed_fraction)
         c.phase = gait_phase(c.t, c.gait, s.lead_s)
-        leg_phase = np.mod(c.phase[:, None] + _OFFSETS[c.gait], 1.0)  # (N, 4)
+        rear_lead = s.rear_lead[:, None] * (_FRONT < 0)
+        leg_phase = np.mod(c.phase[:, None] + _OFFSETS[c.gait] + rear_lead, 1.0)  # (N, 4)
         c.in_stance = leg_phase < c.stance_ratio[:, None]
         c.stance_progress = np.clip(leg_phase / c.stance_ratio[:, None], 0, 1)
         c.swing_progress = np.clip((leg_phase - c.stance_ratio[:, None]) / (1 - c.stance_ratio[:, None]), 0, 1)
@@ -261,7 +264,8 @@ class GaitController:
         height = height - (s.roll_feedback * c.roll_meas)[:, None] * robot.SIDE
         roll_rate = c.ang_vel[:, 0]  # body x: + = left side rising
         height = height - (s.roll_rate_feedback * roll_rate)[:, None] * robot.SIDE
-        lift_progress = np.clip(c.swing_progress / (1.0 - s.touchdown_early[:, None]), 0.0, 1.0)
+        touchdown_early = np.clip(s.touchdown_early[:, None] + s.rear_touchdown_extra[:, None] * (_FRONT < 0), 0.0, 0.9)
+        lift_progress = np.clip(c.swing_progress / (1.0 - touchdown_early), 0.0, 1.0)
         return -height + np.where(c.in_stance, 0.0, lift * np.sin(np.pi * lift_progress))
 
     @staticmethod

@@ -76,6 +76,14 @@ class PPOSettings:
     schedule: str = "adaptive"
     desired_kl: float = 0.01
     critic_warmup_iterations: int = 0  # first iterations update the critic alone (actor from DAgger)
+    # a pull toward the policy this PPO stage started from (the DAgger student), so that PPO
+    # improves on it without forgetting its gaits: after each update, `anchor_batches` Adam
+    # steps on Huber(actor's pre-tanh mean, the start's) over the iteration's states, at
+    # anchor_coef x PPO's learning rate (Adam's steps do not scale with a loss's weight, so the
+    # coefficient scales the step), falling linearly to 0 over `anchor_decay_iterations`
+    anchor_coef: float = 0.0
+    anchor_decay_iterations: int = 1000
+    anchor_batches: int = 4
 
 
 @dataclass(frozen=True)
@@ -180,6 +188,8 @@ class TrainConfig:
             raise ConfigError("save_interval must be >= 1 and eval_interval >= 0")
         if self.ppo.num_mini_batches < 1 or (self.num_envs * self.ppo.num_steps_per_env) % self.ppo.num_mini_batches:
             raise ConfigError("num_envs x num_steps_per_env must divide into num_mini_batches")
+        if self.ppo.anchor_coef < 0 or self.ppo.anchor_decay_iterations < 1 or self.ppo.anchor_batches < 1:
+            raise ConfigError("ppo: anchor_coef must be >= 0, anchor_decay_iterations and anchor_batches >= 1")
         self.env.randomisation.validate("env.randomisation")
         odds = self.env.gait_odds
         if len(odds) != 3 or min(odds) < 0 or sum(odds) <= 0:

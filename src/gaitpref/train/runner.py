@@ -21,6 +21,7 @@ Output directory:
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import time
 from pathlib import Path
@@ -100,6 +101,47 @@ class Trainer(TrainingLoop):
             else:  # a DAgger run: its student becomes the actor
                 self._init_actor(net_from_checkpoint(payload), resume)
         self._freeze_actor_normalisation()
+        self._make_anchor(payload)
+
+    def _make_anchor(self, payload: dict | None) -> None:
+        """The frozen copy of the actor PPO started from (`[ppo] anchor_coef`): the actor as
+        it stands when this stage begins from a DAgger student or from scratch, the saved
+        anchor when a PPO run resumes (or, for a run saved without one, its actor now)."""
+        self.anchor = None
+        if self.config.ppo.anchor_coef <= 0:
+            return
+        self.anchor = copy.deepcopy(self.alg.actor.mlp)
+        saved = (payload or {}).get("train", {}).get("anchor")
+        if saved is not None:
+            self.anchor.load_state_dict(saved)
+        self.anchor.requires_grad_(False)
+        self.anchor_optimizer = torch.optim.Adam(self.alg.actor.mlp.parameters(), lr=self.config.ppo.learning_rate)
+
+    def anchor_coef(self) -> float:
+        p = self.config.ppo
+        if self.anchor is None:
+            return 0.0
+        return p.anchor_coef * max(0.0, 1.0 - self.ppo_iterations / p.anchor_decay_iterations)
+
+    def _pull_to_anchor(self, inputs: torch.Tensor) -> float:
+        """`anchor_batches` Adam steps on Huber(pre-tanh mean, the anchor's) over the
+        iteration's actor inputs (split into that many batches), each at coef x PPO's learning
+        rate; the mean loss."""
+        coef = self.anchor_coef()
+        norm, mlp = self.alg.actor.obs_normalizer, self.alg.actor.mlp
+        with torch.no_grad():
+            x = norm(inputs)
+            target = self.anchor(x)
+        for group in self.anchor_optimizer.param_groups:
+            group["lr"] = coef * float(self.alg.learning_rate)
+        total = 0.0
+        for rows in torch.randperm(len(x)).chunk(self.config.ppo.anchor_batches):
+            loss = torch.nn.functional.huber_loss(mlp(x[rows]), target[rows], delta=1.0)
+            self.anchor_optimizer.zero_grad()
+            loss.backward()
+            self.anchor_optimizer.step()
+            total += float(loss.detach())
+        return total / self.config.ppo.anchor_batches
 
     def _init_actor(self, net: PupperNet, source) -> None:
         actor = self.alg.actor
@@ -142,6 +184,8 @@ class Trainer(TrainingLoop):
             state = {"alg": self.alg.save(), "iteration": self.iteration, "steps": self.steps,
                      "wall_s": self.wall_s, "config": self.config.to_dict(),
                      "ppo_iterations": self.ppo_iterations}
+            if self.anchor is not None:
+                state["anchor"] = self.anchor.state_dict()
         save_pupper_checkpoint(path, self.policy_net(), self.meta(), state, self.spaces)
 
     # loop (gaitpref.train.loop) --------------------------------------------------------------
@@ -162,8 +206,12 @@ class Trainer(TrainingLoop):
         self._actor_trainable(not warmup)
         t0 = time.perf_counter()
         obs = self._obs
+        pulled = self.anchor is not None and not warmup and self.anchor_coef() > 0
+        inputs = []
         with torch.inference_mode():
             for _ in range(cfg.ppo.num_steps_per_env):
+                if pulled:
+                    inputs.append(obs["actor"].clone())
                 actions = self.alg.act(obs)
                 obs, rewards, dones, extras = self.env.step(actions)
                 self.alg.process_env_step(obs, rewards, dones, extras)
@@ -171,9 +219,13 @@ class Trainer(TrainingLoop):
         self._obs = obs
         t1 = time.perf_counter()
         losses = self.alg.update()
+        if pulled:
+            losses["anchor"] = self._pull_to_anchor(torch.cat(inputs))
         t2 = time.perf_counter()
-        self.ppo_iterations += 1
         figures = {f"loss_{k}": float(v) for k, v in losses.items()}
+        if self.anchor is not None:
+            figures["anchor_coef"] = self.anchor_coef() if not warmup else 0.0
+        self.ppo_iterations += 1
         figures.update(lr=float(self.alg.learning_rate), critic_warmup=float(warmup),
                        action_std=float(self.alg.get_policy().output_std.detach().mean()))
         return figures, t1 - t0, t2 - t1
