@@ -3,7 +3,7 @@ robot's 52 Hz tick, through each gait's action space and the board's soft limits
 robot's one-tick action delay drawn at every step (p = --action-latency) and the IMU a step
 old with p = 0.5; no noise, pushes or randomisation. Per gait over its envelope grid: falls,
 the mean contact agreement (whole-run best shift, after the first second), the worst cell's,
-and the velocity and pitch errors.
+the velocity and pitch errors and the heading's drift (|mean yaw rate|).
 
 usage: tools/teacher_latency.py [--action-latency P] [--seed N] [--config FILE.json] [--feet]
 (--config: ControllerConfig overrides, as tools/tune_controller.py writes them)."""
@@ -20,6 +20,7 @@ import numpy as np
 from gaitpref.policies.controller import ControllerConfig, GaitController
 from gaitpref.policies.pupper import gait_index
 from gaitpref.robot import model as robot
+from gaitpref.rollout import mean_yaw_rate
 from gaitpref.sim.vec_env import Randomisation
 from gaitpref.task.gaits import PATTERNS, best_shift, gait_margin, gait_match
 from gaitpref.task.omega import GAITS
@@ -60,7 +61,7 @@ def run(configs: list[ControllerConfig], gaits=GAITS, seed: int = 0, action_late
         env.env.set_omega(env.omega)
         commanded = env.omega.copy()
         first_fall = np.full(n, np.iinfo(np.int64).max)
-        steps = {"contacts": [], "time": [], "forward_velocity": [], "pitch": []}
+        steps = {"contacts": [], "time": [], "forward_velocity": [], "pitch": [], "base_quat": []}
         for k in range(int(round((seconds + SETTLE_S) / env.dt))):
             _, fell, _, info = env.step_u(env.targets_to_u(env.teacher_targets()))
             for key, values in steps.items():
@@ -84,7 +85,8 @@ def run(configs: list[ControllerConfig], gaits=GAITS, seed: int = 0, action_late
                       "duty": contacts.mean(axis=0), "extra": ((contacts == 1) & (desired == 0)).mean(axis=0),
                       "missed": ((contacts == 0) & (desired == 1)).mean(axis=0),
                       "vel_err": abs(arrays["forward_velocity"][start:, i].mean() - commanded[i, 0]),
-                      "pitch_err": abs(arrays["pitch"][start:, i].mean() - commanded[i, 1])})
+                      "pitch_err": abs(arrays["pitch"][start:, i].mean() - commanded[i, 1]),
+                      "yaw": abs(mean_yaw_rate(arrays["base_quat"][start:, i], time_s))})
     return [cells[c * per:(c + 1) * per] for c in range(len(configs))]
 
 
@@ -94,7 +96,8 @@ def summary(cells: list[dict | None]) -> str:
         return f"falls {len(cells)} of {len(cells)}"
     return (f"falls {len(cells) - len(ok)} of {len(cells)}, agreement {np.mean([c['agreement'] for c in ok]):.3f} "
             f"(worst {min(c['agreement'] for c in ok):.3f}), vel_err {np.mean([c['vel_err'] for c in ok]):.3f} "
-            f"(worst {max(c['vel_err'] for c in ok):.3f}), pitch_err worst {max(c['pitch_err'] for c in ok):.3f}")
+            f"(worst {max(c['vel_err'] for c in ok):.3f}), pitch_err worst {max(c['pitch_err'] for c in ok):.3f}, "
+            f"|yaw| {np.mean([c['yaw'] for c in ok]):.3f} (worst {max(c['yaw'] for c in ok):.3f}) rad/s")
 
 
 def load_overrides(path: str | None) -> ControllerConfig:

@@ -23,7 +23,8 @@ With --robot-latency P the candidates run as the DAgger teacher runs for the rob
 soft limits, a one-tick action delay with probability P at every step, the IMU a step old with
 p = 0.5; one seed, `--seeds`' first), scored against the learned policy's acceptance: a fall
 costs 10, and each cell's agreement under 0.88, margin under 0.15, velocity and pitch errors
-over 0.04 cost their shortfall in units of 0.03. This is how
+over 0.04 cost their shortfall in units of 0.03, a heading drift over 0.015 rad/s its excess in
+units of 0.015. This is how
 src/gaitpref/train/teachers/robot_latency.json was made (see its README)."""
 
 from __future__ import annotations
@@ -123,8 +124,9 @@ def latency_deficit(cell: dict | None) -> float:
     """A cell of tools/teacher_latency.run against the learned policy's acceptance."""
     if cell is None:
         return 10.0
-    return (max(0.0, 0.88 - cell["agreement"]) + max(0.0, 0.15 - cell["margin"])
-            + max(0.0, cell["vel_err"] - 0.04) + max(0.0, cell["pitch_err"] - 0.04)) / 0.03
+    return ((max(0.0, 0.88 - cell["agreement"]) + max(0.0, 0.15 - cell["margin"])
+             + max(0.0, cell["vel_err"] - 0.04) + max(0.0, cell["pitch_err"] - 0.04)) / 0.03
+            + max(0.0, cell["yaw"] - YAW_LIMIT) / YAW_LIMIT)
 
 
 def latency_score(configs: list[ControllerConfig], gait: str, seed: int, probability: float) -> list[float]:

@@ -74,6 +74,7 @@ class ControllerConfig:
     roll_rate_feedback: PerGait = (0.0, 0.00143, 0.0)  # m per rad/s (docs/controller.md#roll_rate_feedback)
     heading_gain: PerGait = (4.0, 4.0, 2.0)  # rad/s per rad (docs/controller.md#heading_gain)
     max_turn_rate: PerGait = (1.0, 1.0, 0.5)  # rad/s (docs/controller.md#max_turn_rate)
+    yaw_rate_feedback: PerGait = 0.0  # rad/s per rad/s (docs/controller.md#yaw_rate_feedback)
     yaw_torque_gain: PerGait = (0.393, 0.622, 0.5)  # N m per rad/s (docs/controller.md#yaw_torque_gain)
     load_compensation: PerGait = 1.5  # share of the holding torque (docs/controller.md#load_compensation)
     stance_width: PerGait = 0.0  # m (docs/controller.md#stance_width)
@@ -208,9 +209,12 @@ class GaitController:
         c.swing_progress = np.clip((leg_phase - c.stance_ratio[:, None]) / (1 - c.stance_ratio[:, None]), 0, 1)
 
     def _heading_hold(self, c: SimpleNamespace) -> None:
-        """A turn-rate command from the heading's error off its value at the reset."""
+        """A turn-rate command from the heading's error off its value at the reset and from the
+        measured yaw rate."""
         heading_error = kin.wrap(self._heading - self._heading_ref)
-        c.turn_cmd = np.clip(-c.s.heading_gain * heading_error, -c.s.max_turn_rate, c.s.max_turn_rate) * c.ramp
+        yaw_rate = c.ang_vel[:, 2]  # the gyro's, as the robot measures it (body z)
+        turn = -c.s.heading_gain * heading_error - c.s.yaw_rate_feedback * yaw_rate
+        c.turn_cmd = np.clip(turn, -c.s.max_turn_rate, c.s.max_turn_rate) * c.ramp
 
     def _stride(self, c: SimpleNamespace) -> tuple[np.ndarray, np.ndarray]:
         """Foot x and y: the foot travels v * stance time backwards while on the ground, and
