@@ -42,6 +42,9 @@ def test_page_static_files_and_model(client):
     r = client.get("/")
     assert r.status_code == 200 and "text/html" in r.headers["content-type"]
     assert 'id="description"' in r.text and "/static/app.js" in r.text
+    # one document: the shared head (static/head.html), then the page's body
+    assert r.text.startswith("<!doctype html>") and r.text.count("<head>") == r.text.count("<body>") == 1
+    assert "<title>gaitpref: shape how the robot moves</title>" in r.text and "$" not in r.text
     for path in ("/static/app.js", "/static/viewer.js", "/static/style.css",
                  "/static/vendor/three/three.module.js", "/static/vendor/three/three.core.js",
                  "/static/vendor/three/LICENSE"):

@@ -20,7 +20,9 @@ def _rank_all(client, trial_id, s):
 def test_study_trial_and_report(server, client, tmp_path):
     info = client.get("/api/study").json()
     assert info == {"title": "Test study", "n": 3, "tasks": ["a fearful dog", "a playful dog"]}
-    assert client.get("/study").status_code == 200
+    page = client.get("/study")
+    assert page.status_code == 200 and "text/html" in page.headers["content-type"]
+    assert '<script type="module" src="/static/study.js">' in page.text and 'id="title"' in page.text
 
     for participant, best in (("p1", "1"), ("p2", "2")):
         r = client.post("/api/study/trials", json={"participant": participant,

@@ -21,7 +21,7 @@ from typing import Callable
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from gaitpref.app.compute import NDJSON
@@ -29,7 +29,7 @@ from gaitpref.app.errors import ApiError, install_error_handlers
 from gaitpref.app.pipeline import robot_command_json
 from gaitpref.app.requests import (N_MAX, N_MIN, BehaviourRequest, DeleteRequest, EmptyRequest,
                                    RankingRequest, RenameRequest, SessionRequest)
-from gaitpref.app.service import DEFAULT_N, Service, Settings, attachment, static_dir
+from gaitpref.app.service import DEFAULT_N, Service, Settings, attachment, page_html, static_dir
 from gaitpref.app.views import behaviour_json
 from gaitpref.language.base import MAX_DESCRIPTION
 from gaitpref.task.omega import COMPONENTS, Omega
@@ -76,7 +76,8 @@ def _page_routes(app: FastAPI) -> None:
 
     @app.get("/", include_in_schema=False)
     def index():
-        return FileResponse(static / "index.html", headers={"Cache-Control": "no-cache"})
+        return HTMLResponse(page_html("index.body.html", "gaitpref: shape how the robot moves", "app.js"),
+                            headers={"Cache-Control": "no-cache"})
 
     app.mount("/static", StaticFiles(directory=static), name="static")
 

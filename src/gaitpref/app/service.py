@@ -5,11 +5,13 @@ the Pipeline."""
 
 from __future__ import annotations
 
+import html
 import json
 import logging
 import math
 import secrets
 import shutil
+import string
 from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import resources
@@ -53,6 +55,14 @@ class Settings:
 
 def static_dir() -> Path:
     return Path(str(resources.files("gaitpref.app").joinpath("static")))
+
+
+def page_html(body: str, title: str, script: str) -> str:
+    """One of the app's pages: the <head> every page shares (static/head.html: the style sheet,
+    the import map for three.js, the page's module `script`) before static/`body`."""
+    static = static_dir()
+    head = string.Template((static / "head.html").read_text()).substitute(title=html.escape(title), script=script)
+    return head + (static / body).read_text()
 
 
 def check_order(order: list[list[str]], ids: list[str]) -> list[list[int]]:

@@ -25,12 +25,12 @@ from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 
 from gaitpref.app.errors import ApiError, or_404
 from gaitpref.app.requests import (N_MAX, N_MIN, FeedbackRequest, RankingRequest, RatingsRequest,
                                    TrialRequest)
-from gaitpref.app.service import Service, static_dir
+from gaitpref.app.service import Service, page_html
 from gaitpref.app.store import StoreConflict
 from gaitpref.config import coerce_table, section
 from gaitpref.errors import ConfigError
@@ -235,7 +235,8 @@ def _trial_routes(app: FastAPI, study: UserStudy) -> None:
 
     @app.get("/study", include_in_schema=False)
     def page():
-        return FileResponse(static_dir() / "study.html", headers={"Cache-Control": "no-cache"})
+        return HTMLResponse(page_html("study.body.html", "gaitpref user study", "study.js"),
+                            headers={"Cache-Control": "no-cache"})
 
     @app.get("/api/study")
     def info():
