@@ -56,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
 
     from gaitpref.train.runner import make_trainer
 
-    # numpy's BLAS as single-threaded as torch (config.torch_threads): the env's small matrix
-    # products ran 20x slower with a thread per core on a busy 2-core machine (58 vs 2.5 ms)
-    threadpool_limits(limits=max(1, config.torch_threads), user_api="blas")
+    # numpy's BLAS single-threaded whatever torch gets (config.torch_threads): the env's small
+    # matrix products ran 20x slower with a thread per core on a busy 2-core machine (58 vs 2.5 ms)
+    threadpool_limits(limits=1, user_api="blas")
 
     command = "gaitpref " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = make_trainer(config, out, resume=args.resume, progress=not args.no_progress, command=command)
