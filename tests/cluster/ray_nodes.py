@@ -7,11 +7,17 @@ and one CPU, so two units at once run one on each node. Both stay on loopback: R
 addresses it takes as given. Each `ray start` runs in a session of its own, and everything it
 starts (GCS, raylet, workers) keeps that process group, so teardown ends exactly this
 cluster's processes (`ray stop` would end every Ray process on the machine), also when a test
-fails."""
+fails. Ray (2.61) runs its clusters with token authentication and `ray start --head` will not
+make a token for a cluster of several nodes, so the nodes and every client of the tests share
+one made here (RAY_AUTH_TOKEN_PATH), not whatever ~/.ray/auth_token holds (on a fresh machine,
+nothing until some local `ray.init` writes one: the suite's order decided whether it
+existed)."""
 
 from __future__ import annotations
 
+import atexit
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -23,11 +29,15 @@ from pathlib import Path
 
 RAY = str(Path(sys.executable).parent / "ray")
 UNIT_TITLE = "ray::gaitpref_unit"  # a Ray worker's process title while it runs one of our units
+AUTH_TOKEN = Path(tempfile.mkdtemp(prefix="rtok", dir="/tmp")) / "auth_token"
+AUTH_TOKEN.write_text(secrets.token_hex(32))  # the form `ray get-auth-token --generate` writes
+atexit.register(shutil.rmtree, AUTH_TOKEN.parent, True)
 
 
 def ray_env() -> dict[str, str]:
     env = dict(os.environ)
     env["RAY_USAGE_STATS_ENABLED"] = "0"
+    env["RAY_AUTH_TOKEN_PATH"] = str(AUTH_TOKEN)
     env.setdefault("MUJOCO_GL", "egl")
     return env
 
