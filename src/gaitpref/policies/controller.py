@@ -38,6 +38,7 @@ _HIP_X = robot.HIP_POSITIONS[:, 0]
 _HIP_Y = robot.HIP_POSITIONS[:, 1]
 _HIP_R2 = _HIP_X**2 + _HIP_Y**2
 _FRONT = np.array([1.0, 1.0, -1.0, -1.0])
+_REAR = _FRONT < 0
 # the task space's top speed and pitch: the units of the speed- and pitch-scaled settings
 MAX_SPEED = VELOCITY_BOUNDS[1]
 MAX_PITCH = PITCH_BOUNDS[1]
@@ -202,7 +203,7 @@ class GaitController:
         c.speed_fraction = c.v_cmd / MAX_SPEED
         c.stance_ratio = _STANCE[c.gait] - s.duty_drop_at_max_speed * np.abs(c.speed_fraction)
         c.phase = gait_phase(c.t, c.gait, s.lead_s)
-        rear_lead = s.rear_lead[:, None] * (_FRONT < 0)
+        rear_lead = s.rear_lead[:, None] * _REAR
         leg_phase = np.mod(c.phase[:, None] + _OFFSETS[c.gait] + rear_lead, 1.0)  # (N, 4)
         c.in_stance = leg_phase < c.stance_ratio[:, None]
         c.stance_progress = np.clip(leg_phase / c.stance_ratio[:, None], 0, 1)
@@ -268,7 +269,7 @@ class GaitController:
         height = height - (s.roll_feedback * c.roll_meas)[:, None] * robot.SIDE
         roll_rate = c.ang_vel[:, 0]  # body x: + = left side rising
         height = height - (s.roll_rate_feedback * roll_rate)[:, None] * robot.SIDE
-        touchdown_early = np.clip(s.touchdown_early[:, None] + s.rear_touchdown_extra[:, None] * (_FRONT < 0), 0.0, 0.9)
+        touchdown_early = np.clip(s.touchdown_early[:, None] + s.rear_touchdown_extra[:, None] * _REAR, 0.0, 0.9)
         lift_progress = np.clip(c.swing_progress / (1.0 - touchdown_early), 0.0, 1.0)
         return -height + np.where(c.in_stance, 0.0, lift * np.sin(np.pi * lift_progress))
 
@@ -284,7 +285,7 @@ class GaitController:
         nose_down = np.clip(-c.pitch_cmd, 0.0, None) / MAX_PITCH
         drive = np.where(c.v_cmd < 0, s.drive_force_backward, s.drive_force + s.drive_force_nose_down * nose_down)
         push = drive * c.v_cmd + s.speed_force_gain * (c.v_cmd - c.v_meas)
-        rear = in_stance & (_FRONT < 0)
+        rear = in_stance & _REAR
         n_rear = np.maximum(rear.sum(axis=1, keepdims=True), 1)
         share = s.rear_push[:, None] * rear.any(axis=1, keepdims=True)
         force_world[..., 0] = push[:, None] * ((1 - share) * in_stance / n_stance + share * rear / n_rear)
