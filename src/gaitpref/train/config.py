@@ -57,6 +57,12 @@ class EnvSettings:
     fall_penalty: float = 10.0  # subtracted from the reward at a fall
     velocity_bonus: float = 0.0  # + this x exp(-(v - omega_v)^2 / sigma^2): sharper velocity shaping
     velocity_bonus_sigma: float = 0.1  # m/s
+    # the contract's pitch and heading-drift thresholds (0.05 rad, 0.03 rad/s) sit where r_omega's
+    # quadratic terms are almost flat (0.03 rad/s of drift costs 0.014 a step): these give them a slope
+    pitch_bonus: float = 0.0  # + this x exp(-(theta - omega_pitch)^2 / sigma^2)
+    pitch_bonus_sigma: float = 0.05  # rad
+    heading_bonus: float = 0.0  # + this x exp(-psi_err^2 / sigma^2), psi_err the reward's heading error
+    heading_bonus_sigma: float = 0.1  # rad: a steady drift d sits 2 s x d off the reference
     gait_bonus: float = 0.0  # + this x the commanded gait's agreement over the best other's (this step's, at the run's best shift)
     reward_scale: float = 0.1
 
@@ -199,6 +205,9 @@ class TrainConfig:
         for name in ("imu_latency_p", "action_latency_p"):
             if not 0 <= getattr(self.env, name) <= 1:
                 raise ConfigError(f"env.{name} must be in [0, 1], got {getattr(self.env, name)}")
+        for name in ("velocity_bonus_sigma", "pitch_bonus_sigma", "heading_bonus_sigma"):
+            if not getattr(self.env, name) > 0:
+                raise ConfigError(f"env.{name} must be > 0, got {getattr(self.env, name)}")
         if self.env.latency_draw not in ("episode", "step"):
             raise ConfigError(f"env.latency_draw must be episode or step, got {self.env.latency_draw!r}")
         d = self.dagger

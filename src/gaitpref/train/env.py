@@ -31,6 +31,7 @@ PupperVecEnv, seen as the robot sees it.
   and less), minus `fall_penalty` at a fall, plus `gait_bonus` x the commanded gait's
   agreement minus the best other gait's (all four feet down agrees with every gait alike:
   standing still earns no bonus), and `velocity_bonus` x exp(-((v - omega_v) / sigma)^2),
+  `pitch_bonus` and `heading_bonus` alike for the pitch's and the heading's errors, all
   times `reward_scale`; each term logged as reward/<name>.
 - The env resets finished robots in the same step; their new omegas are drawn here.
 - `teacher_targets()` gives the gait controller's targets for the current state (DAgger).
@@ -234,8 +235,11 @@ class PupperTrainEnv(_RslVecEnv):
         if e.gait_bonus:  # the commanded gait's lead over the best other: standing still earns nothing
             others = np.where(np.eye(len(GAITS), dtype=bool)[gait], -np.inf, now).max(axis=1)
             terms["gait_bonus"] = e.gait_bonus * (now[np.arange(self.num_envs), gait] - others)
-        if e.velocity_bonus:
-            terms["velocity_bonus"] = e.velocity_bonus * np.exp(-((v - self.omega[:, 0]) / e.velocity_bonus_sigma) ** 2)
+        for name, error in (("velocity", v - self.omega[:, 0]), ("pitch", pitch - self.omega[:, 1]),
+                            ("heading", feats.heading_error[:, 0].numpy())):
+            scale, sigma = getattr(e, f"{name}_bonus"), getattr(e, f"{name}_bonus_sigma")
+            if scale:
+                terms[f"{name}_bonus"] = scale * np.exp(-(error / sigma) ** 2)
         total = sum(terms.values())
         done = terminated | truncated
         self.stats.add(v, pitch, commanded, self.omega, settled, total, terminated, truncated, terms, done)
