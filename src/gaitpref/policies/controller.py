@@ -122,6 +122,16 @@ class ControllerConfig:
         return names, np.stack(rows)
 
 
+def _rotate(rot: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """rot (N, 3, 3) applied to each leg's vector (x, y, z), (N, 4) each -> (N, 4, 3).
+    Written out rather than through einsum (a small einsum costs 0.1 ms; this runs twice a
+    control step), summed x, y, z in order: what numpy's einsum did on `_attitude`'s
+    transposed view (on a C-ordered matrix it sums x + z first), so every trajectory stays bit
+    for bit what it was."""
+    r = rot[:, None]
+    return np.stack([(r[..., i, 0] * x + r[..., i, 1] * y) + r[..., i, 2] * z for i in range(3)], axis=-1)
+
+
 class GaitController:
     name = "controller"
 
@@ -162,9 +172,8 @@ class GaitController:
         x, y = self._sway(c, x, y)
         z = self._height(c, observation)
         # foot targets are world-aligned (gravity-vertical); express them in the base frame
-        foot_world = np.stack([x, y, z], axis=-1)  # (N, 4, 3), heading frame
         c.rot = self._attitude(c.roll_meas, c.s.pitch_compensation * c.pitch_meas)  # (N, 3, 3) heading-frame -> base
-        foot_base = np.einsum("nij,nlj->nli", c.rot, foot_world)
+        foot_base = _rotate(c.rot, x, y, z)
         joints = leg_ik.foot_ik(foot_base)
         targets = joints + self._load_offsets(c, joints).reshape(c.n, 12) + self._feedforward(c, joints)
         if self.through_action_space:
@@ -185,8 +194,8 @@ class GaitController:
         ramp = np.clip(t / self.config.ramp_s, 0.0, 1.0)
         c = SimpleNamespace(t=t, n=len(t), gait=gait, s=s, ramp=ramp, dt=self.control_dt,
                             v_cmd=omega[:, 0] * ramp, pitch_cmd=omega[:, 1] * ramp,
-                            v_meas=kin.forward_velocity(quat, observation["base_lin_vel"]),
-                            v_lat=kin.lateral_velocity(quat, observation["base_lin_vel"]),
+                            v_meas=kin.forward_velocity(quat, observation["base_lin_vel"], self._heading),
+                            v_lat=kin.lateral_velocity(quat, observation["base_lin_vel"], self._heading),
                             pitch_meas=kin.pitch(quat), roll_meas=kin.roll(quat),
                             ang_vel=observation["base_ang_vel"])
         self._speed_i = np.clip(self._speed_i + s.speed_integral_gain * (c.v_cmd - c.v_meas) * c.dt * (ramp > 0.5),
@@ -280,22 +289,21 @@ class GaitController:
         alone while it is down) and a yaw torque from the turn command."""
         s, in_stance = c.s, c.in_stance
         n_stance = np.maximum(in_stance.sum(axis=1, keepdims=True), 1)
-        force_world = np.zeros((c.n, 4, 3))
-        force_world[..., 2] = np.where(in_stance, robot.MASS * robot.GRAVITY / n_stance, 0.0)
+        force_z = np.where(in_stance, robot.MASS * robot.GRAVITY / n_stance, 0.0)
         nose_down = np.clip(-c.pitch_cmd, 0.0, None) / MAX_PITCH
         drive = np.where(c.v_cmd < 0, s.drive_force_backward, s.drive_force + s.drive_force_nose_down * nose_down)
         push = drive * c.v_cmd + s.speed_force_gain * (c.v_cmd - c.v_meas)
         rear = in_stance & _REAR
         n_rear = np.maximum(rear.sum(axis=1, keepdims=True), 1)
         share = s.rear_push[:, None] * rear.any(axis=1, keepdims=True)
-        force_world[..., 0] = push[:, None] * ((1 - share) * in_stance / n_stance + share * rear / n_rear)
+        force_x = push[:, None] * ((1 - share) * in_stance / n_stance + share * rear / n_rear)
         # the yaw torque as tangential forces z x r on the stance feet
         torque_z = s.yaw_torque_gain * c.turn_cmd
         lever2 = np.sum(in_stance * _HIP_R2, axis=1, keepdims=True)
         tangential = (torque_z[:, None] * in_stance / np.maximum(lever2, 1e-6))
-        force_world[..., 0] += -tangential * _HIP_Y
-        force_world[..., 1] += tangential * _HIP_X
-        force_base = np.einsum("nij,nlj->nli", c.rot, force_world)
+        force_x = force_x + -tangential * _HIP_Y
+        force_y = 0.0 + tangential * _HIP_X
+        force_base = _rotate(c.rot, force_x, force_y, force_z)
         return leg_ik.holding_torques(joints, force_base) / robot.KP * s.load_compensation[:, None, None]
 
     def _feedforward(self, c: SimpleNamespace, joints: np.ndarray) -> np.ndarray:

@@ -35,26 +35,28 @@ MAX_REACH = np.sqrt(_K2 + _F2 + 2 * _R) - 1e-4
 MIN_REACH = np.sqrt(_K2 + _F2 - 2 * _R) + 0.02
 
 
-def _rotation(th: np.ndarray, axis: int) -> np.ndarray:
-    """(..., 3, 3) right-handed rotations by th about base axis x (0) or y (1), filled in
-    place (no stacking: these run for every robot's legs at every control step)."""
-    c, s = np.cos(th), np.sin(th)
-    out = np.zeros(np.shape(th) + (3, 3))
-    a, b = (1, 2) if axis == 0 else (2, 0)  # the plane the rotation turns: y-z about x, z-x about y
-    out[..., axis, axis] = 1.0
-    out[..., a, a] = c
-    out[..., b, b] = c
-    out[..., a, b] = -s
-    out[..., b, a] = s
-    return out
+# The rotations below are written out, component by component, rather than as (..., 3, 3)
+# matrices through einsum: these run for every robot's legs at every control step, where ten
+# small einsums were a third of the controller's time. Each component is the same products,
+# summed in the same order as the matrix product's, so the results are bit-identical.
+_V1 = _K[1] + _F[:, 1]  # (4,): the y of K + Ry(th) F, whatever th
 
 
-def _rot_y(th: np.ndarray) -> np.ndarray:
-    return _rotation(th, 1)
+def _knee_to_foot(th3: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """v = K + Ry(th3) F, (N, 4) per component (y: (4,), the same for every robot)."""
+    c3, s3 = np.cos(th3), np.sin(th3)
+    return _K[0] + (c3 * _F[:, 0] + s3 * _F[:, 2]), _V1, _K[2] + (-s3 * _F[:, 0] + c3 * _F[:, 2])
 
 
-def _rot_x(th: np.ndarray) -> np.ndarray:
-    return _rotation(th, 0)
+def _hip_frame(c1, s1, c2, s2, v0, v1, v2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ry(th1) Rx(th2) v from the angles' cosines and sines."""
+    return ((c1 * v0 + (s1 * s2) * v1) + (s1 * c2) * v2,
+            c2 * v1 + (-s2) * v2,
+            (-s1 * v0 + (c1 * s2) * v1) + (c1 * c2) * v2)
+
+
+def _trig(th1: np.ndarray, th2: np.ndarray) -> tuple[np.ndarray, ...]:
+    return np.cos(th1), np.sin(th1), np.cos(th2), np.sin(th2)
 
 
 def _angles(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -65,18 +67,18 @@ def _angles(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def foot_fk(joints: np.ndarray) -> np.ndarray:
     """Joint angles (N, 12) -> foot centres relative to each hip, base frame (N, 4, 3)."""
     th1, th2, th3 = _angles(joints)
-    return _foot(_rot_y(th1), _rot_x(th2), th3)
+    return np.stack(_hip_frame(*_trig(th1, th2), *_knee_to_foot(th3)), axis=-1)
 
 
-def _foot(r1: np.ndarray, r2: np.ndarray, th3: np.ndarray) -> np.ndarray:
-    v = _K + np.einsum("nlij,lj->nli", _rot_y(th3), _F)
-    return np.einsum("nlij,nljk,nlk->nli", r1, r2, v)
+def _knee(c1, s1, c2, s2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ry(th1) Rx(th2) K, K's y component being 0."""
+    return c1 * _K[0] + (s1 * c2) * _K[2], -s2 * _K[2], -s1 * _K[0] + (c1 * c2) * _K[2]
 
 
 def knee_fk(joints: np.ndarray) -> np.ndarray:
     """Joint angles (N, 12) -> knee axis points relative to each hip, base frame (N, 4, 3)."""
     th1, th2, _ = _angles(joints)
-    return np.einsum("nlij,nljk,k->nli", _rot_y(th1), _rot_x(th2), _K)
+    return np.stack(_knee(*_trig(th1, th2)), axis=-1)
 
 
 def foot_ik(foot: np.ndarray) -> np.ndarray:
@@ -88,13 +90,14 @@ def foot_ik(foot: np.ndarray) -> np.ndarray:
     p = p * (reach / np.maximum(dist, 1e-9))[..., None]
     cos_arg = np.clip((reach**2 - _K2 - _F2) / (2 * _R), -1.0, 1.0)
     th3 = _BETA - np.arccos(cos_arg)
-    v = _K + np.einsum("nlij,lj->nli", _rot_y(th3), _F)
-    r = np.hypot(v[..., 1], v[..., 2])
-    phi = np.arctan2(v[..., 2], v[..., 1])
+    v0, v1, v2 = _knee_to_foot(th3)
+    r = np.hypot(v1, v2)
+    phi = np.arctan2(v2, v1)
     th2 = -phi - np.arccos(np.clip(p[..., 1] / r, -1.0, 1.0))
     th2 = np.mod(th2 + np.pi, 2 * np.pi) - np.pi
-    w = np.einsum("nlij,nlj->nli", _rot_x(th2), v)
-    th1 = np.arctan2(w[..., 2] * p[..., 0] - w[..., 0] * p[..., 2], w[..., 0] * p[..., 0] + w[..., 2] * p[..., 2])
+    c2, s2 = np.cos(th2), np.sin(th2)
+    w0, w2 = v0, s2 * v1 + c2 * v2  # Rx(th2) v, its x and z
+    th1 = np.arctan2(w2 * p[..., 0] - w0 * p[..., 2], w0 * p[..., 0] + w2 * p[..., 2])
     joints = np.stack([_S * th1, -th2, _S * th3], axis=-1)
     return joints.reshape(p.shape[0], 12)
 
@@ -104,22 +107,16 @@ def holding_torques(joints: np.ndarray, force_base: np.ndarray) -> np.ndarray:
     ground's force `force_base` (N, 4, 3, newtons on the foot, base frame): tau = -J^T f, with
     the columns of the foot Jacobian J the joint axes crossed with the lever to the foot."""
     th1, th2, th3 = _angles(joints)
-    r1, r2 = _rot_y(th1), _rot_x(th2)
-    r12 = np.einsum("nlij,nljk->nlik", r1, r2)
-    foot = _foot(r1, r2, th3)
-    knee = np.einsum("nlij,j->nli", r12, _K)
-    side_y = np.zeros((4, 3))
-    side_y[:, 1] = _S
-    axis1 = np.broadcast_to(side_y, foot.shape)
-    axis2 = np.einsum("nlij,j->nli", r1, np.array([-1.0, 0.0, 0.0]))
-    axis3 = np.einsum("nlij,lj->nli", r12, side_y)
-    columns = [_cross(axis1, foot), _cross(axis2, foot), _cross(axis3, foot - knee)]
-    return -np.stack([np.sum(c * force_base, axis=-1) for c in columns], axis=-1)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (3), the products and differences np.cross forms, without
-    its per-call axis handling (it runs three times per control step)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    c1, s1, c2, s2 = _trig(th1, th2)
+    f0, f1, f2 = _hip_frame(c1, s1, c2, s2, *_knee_to_foot(th3))
+    k0, k1, k2 = _knee(c1, s1, c2, s2)
+    d0, d1, d2 = f0 - k0, f1 - k1, f2 - k2  # knee to foot
+    # joint axes in the base frame: hip pitch (0, s, 0); abduction Ry(th1) (-1, 0, 0); knee
+    # Ry(th1) Rx(th2) (0, s, 0)
+    a0, a1, a2 = (s1 * s2) * _S, c2 * _S, (c1 * s2) * _S
+    b0, b1, b2 = force_base[..., 0], force_base[..., 1], force_base[..., 2]
+    # tau_j = -(axis_j x lever_j) . f
+    hip = (_S * f2) * b0 + -(_S * f0) * b2
+    abduction = (-(s1 * f1) * b0 + (s1 * f0 + c1 * f2) * b1) + -(c1 * f1) * b2
+    knee = ((a1 * d2 - a2 * d1) * b0 + (a2 * d0 - a0 * d2) * b1) + (a0 * d1 - a1 * d0) * b2
+    return -np.stack([hip, abduction, knee], axis=-1)

@@ -42,14 +42,15 @@ def heading(quat: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
 
 
-def forward_velocity(quat: np.ndarray, lin_vel_world: np.ndarray) -> np.ndarray:
-    """World-frame velocity projected on the horizontal heading."""
-    h = heading(quat)
+def forward_velocity(quat: np.ndarray, lin_vel_world: np.ndarray, heading_: np.ndarray | None = None) -> np.ndarray:
+    """World-frame velocity projected on the horizontal heading (`heading_`: heading(quat),
+    where the caller has it already)."""
+    h = heading(quat) if heading_ is None else heading_
     return lin_vel_world[..., 0] * np.cos(h) + lin_vel_world[..., 1] * np.sin(h)
 
 
-def lateral_velocity(quat: np.ndarray, lin_vel_world: np.ndarray) -> np.ndarray:
-    h = heading(quat)
+def lateral_velocity(quat: np.ndarray, lin_vel_world: np.ndarray, heading_: np.ndarray | None = None) -> np.ndarray:
+    h = heading(quat) if heading_ is None else heading_
     return -lin_vel_world[..., 0] * np.sin(h) + lin_vel_world[..., 1] * np.cos(h)
 
 
