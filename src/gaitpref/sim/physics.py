@@ -145,7 +145,7 @@ class RobotBatch:
         touch sensor) in at least half of the last step's physics steps (its last
         `last_steps` of them, if given)."""
         touch = self.sensor[:, -(last_steps or self.sensor.shape[1]):, self.touch_adr]
-        return (np.mean(touch > threshold, axis=1) >= 0.5).astype(np.float64)
+        return ((touch > threshold).sum(axis=1) / touch.shape[1] >= 0.5).astype(np.float64)
 
     def kick(self, ids: np.ndarray, rng: np.random.Generator, speed: float) -> None:
         """A push: `speed` m/s added to robots `ids`' horizontal base velocity, each in a
@@ -163,12 +163,13 @@ class RobotBatch:
                 "joint_pos": qpos[:, 7:].copy(), "joint_vel": qvel[:, 6:].copy()}
 
     def record(self, observed: dict[str, np.ndarray], time: np.ndarray, contacts: np.ndarray,
-               action: np.ndarray, torque: np.ndarray) -> dict[str, np.ndarray]:
-        """The step's record (gaitpref.sim.record's STEP_KEYS) from `observe()`'s dict."""
+               action: np.ndarray, torque: np.ndarray, heading: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The step's record (gaitpref.sim.record's STEP_KEYS) from `observe()`'s dict
+        (`heading`: the base's, where the caller has it)."""
         quat, lin = observed["base_quat"], observed["base_lin_vel"]
         return {"time": time, "qpos": self.state[:, QPOS].copy(), "base_pos": observed["base_pos"],
                 "base_quat": quat, "base_lin_vel": lin, "base_ang_vel": observed["base_ang_vel"],
-                "forward_velocity": kin.forward_velocity(quat, lin), "pitch": kin.pitch(quat),
+                "forward_velocity": kin.forward_velocity(quat, lin, heading), "pitch": kin.pitch(quat),
                 "contacts": contacts, "joint_pos": observed["joint_pos"], "joint_vel": observed["joint_vel"],
                 "action": action, "torque": torque}
 

@@ -187,11 +187,14 @@ class PupperVecEnv:
 
         obs = self.observe()
         info: dict = {}
-        record = self.step_record(obs) if (self.config.record or self.config.compute_reward) else None
+        record = None
+        if self.config.record or self.config.compute_reward:
+            heading = kin.heading(obs["base_quat"])
+            record = self.step_record(obs, heading)
         rew = np.zeros(self.num_envs)
         if self.config.compute_reward:
-            rew = self._reward(record, prev_action, info)
-            self.heading_ref = kin.follow_heading(self.heading_ref, kin.heading(obs["base_quat"]), self.control_dt)
+            rew = self._reward(record, prev_action, info, heading)
+            self.heading_ref = kin.follow_heading(self.heading_ref, heading, self.control_dt)
         fell = self.fallen(obs)
         terminated = fell | unstable
         truncated = (self.steps >= self.max_steps) & ~terminated
@@ -229,16 +232,18 @@ class PupperVecEnv:
     def fallen(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return fallen(obs["base_pos"][:, 2], obs["base_quat"], self.config.fall_height, self.config.fall_up_z)
 
-    def step_record(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def step_record(self, obs: dict[str, np.ndarray], heading: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """What a trajectory keeps of the step just taken (see gaitpref.sim.record)."""
-        return self.physics.record(obs, obs["time"], obs["contacts"], self.last_action.copy(), self.torque.copy())
+        return self.physics.record(obs, obs["time"], obs["contacts"], self.last_action.copy(), self.torque.copy(),
+                                   heading)
 
-    def _reward(self, record: dict[str, np.ndarray], prev_action: np.ndarray, info: dict) -> np.ndarray:
+    def _reward(self, record: dict[str, np.ndarray], prev_action: np.ndarray, info: dict,
+                heading: np.ndarray) -> np.ndarray:
         """r_omega for this step, each gait's pattern on the env's own clock (shift 0); the
         step's features and scaled terms go into `info` for learners and logging."""
         step = {k: v[:, None] for k, v in record.items()}  # a one-step trajectory per robot
         feats = RewardFeatures.from_record(step, _OWN_CLOCK, prev_action=prev_action[:, None],
-                                           heading_ref=self.heading_ref)
+                                           heading_ref=self.heading_ref, heading=heading[:, None])
         with torch.no_grad():
             terms = reward_terms(feats, torch.as_tensor(self.omega), self.config.reward_weights)
         info["features"] = feats

@@ -71,7 +71,8 @@ def agreement_per_step(contacts: np.ndarray, time_s: np.ndarray, gait: str,
     """1 - mean |measured - desired| over the feet, per step: (T,)."""
     pattern = PATTERNS[gait]
     desired = pattern.contacts(pattern.phase_at(time_s) + shift)
-    return 1.0 - np.mean(np.abs(np.asarray(contacts, dtype=np.float64) - desired), axis=-1)
+    # sum / 4 is np.mean bit for bit, without its Python wrapper (this runs 3 times a step)
+    return 1.0 - np.abs(np.asarray(contacts, dtype=np.float64) - desired).sum(axis=-1) / desired.shape[-1]
 
 
 def best_shift(contacts: np.ndarray, time_s: np.ndarray, gait: str) -> float:

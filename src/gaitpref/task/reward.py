@@ -63,20 +63,22 @@ class RewardFeatures:
     @classmethod
     def from_record(cls, record: dict[str, np.ndarray], gait_shifts: dict[str, float] | None = None,
                     prev_action: np.ndarray | None = None, heading_ref: np.ndarray | None = None,
-                    dtype: torch.dtype = torch.float64) -> "RewardFeatures":
+                    dtype: torch.dtype = torch.float64, heading: np.ndarray | None = None) -> "RewardFeatures":
         """From a trajectory record (see `gaitpref.sim.record`), arrays (..., T, ...).
 
         A whole recording scores each gait at its best phase shift and takes the previous
         action and the course reference (kinematics.course_references) from its own steps; the
         environment passes its steps (T = 1) with the gait patterns on its own clock
-        (`gait_shifts` all 0), the targets before the step and its course reference."""
+        (`gait_shifts` all 0), the targets before the step, its course reference and the
+        heading it has computed already (kinematics.heading of the record's base_quat)."""
         actions = np.asarray(record["action"], dtype=np.float64)
         if prev_action is None:
             prev = np.concatenate([actions[..., :1, :], actions[..., :-1, :]], axis=-2)
         else:
             prev = np.asarray(prev_action, dtype=np.float64).reshape(actions.shape)
         ang = np.asarray(record["base_ang_vel"], dtype=np.float64)
-        heading = kin.heading(np.asarray(record["base_quat"], dtype=np.float64))
+        if heading is None:
+            heading = kin.heading(np.asarray(record["base_quat"], dtype=np.float64))
         if heading_ref is None:
             dt = float(np.mean(np.diff(np.asarray(record["time"], dtype=np.float64), axis=-1))) if heading.shape[-1] > 1 else robot.CONTROL_DT
             ref = kin.course_references(heading, dt)
