@@ -89,10 +89,17 @@ def test_whole_loop(client):
     r = client.post(f"/api/sessions/{sid}/refine", json={})
     assert r.status_code == 200, r.text
     second = r.json()
-    _check_round(second, 4, 2)
+    # four new candidates, then round one's four shown again in its ranking's order (the tie
+    # in the order it was given), with the very rollouts round one showed
+    _check_round(second, 4 + 4, 2)
     assert second["candidates"][0]["omega"] == pytest.approx(learned["omega_deployed"])
+    by_id = {c["id"]: c for c in first["candidates"]}
+    again = [by_id[cid] for group in order for cid in group]
+    for shown, old, place in zip(second["candidates"][4:], again, ("1st", "2nd", "2nd", "4th")):
+        assert shown["omega"] == old["omega"] and shown["video_url"] == old["video_url"]
+        assert shown["rationale"].startswith(f"shown again from round 1, where you ranked it {place}")
     centre = dep
-    for c in second["candidates"]:
+    for c in second["candidates"][:4]:
         o = Omega.from_sequence(c["omega"])
         assert abs(o.velocity - centre.velocity) <= 0.5 and abs(o.pitch - centre.pitch) <= 0.3
     ids2 = _ids(second)

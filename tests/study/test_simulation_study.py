@@ -96,8 +96,13 @@ def test_refine_spends_the_budget_in_two_rounds_and_starts_where_lgpl_at_half_do
     rounds = refine_rounds(task, 4, 0, group_context(task, 0, config))
     assert len(rounds) == 2
     assert ";".join(f"{v:.5f}" for v in rounds[0].omega.to_array()) == half["lgpl"]["omega_raw"]
-    assert rounds[1].n_rollouts == 2 + 2 and rounds[1].n_pairs == 1 + 3  # best of one + 2 new
+    # round two ranks its two new candidates with round one's two shown again: one ranking of 4
+    assert rounds[1].n_rollouts == 2 + 2 and rounds[1].n_pairs == 6
     assert ";".join(f"{v:.5f}" for v in rounds[1].omega.to_array()) == full["lgpl-refine"]["omega_raw"]
+    # round one's best alone shown again: 3 rollouts, 3 pairs
+    config = StudyConfig(methods=("lgpl-refine",), seconds=2.0, cache=tmp_path, refine={"reshown": 1})
+    again = refine_rounds(task, 4, 0, group_context(task, 0, config))
+    assert again[1].n_rollouts == 2 + 1 and again[1].n_pairs == 3
 
 
 def test_small_study_runs_resumes_and_summarises(tmp_path):

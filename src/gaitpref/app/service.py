@@ -156,26 +156,33 @@ class Service:
         return self.round_json(session_id, 1)
 
     def _simulate_candidates(self, proposals: list[tuple[Omega, str]], emit: Emit, head: dict,
-                             last: Omega | None = None) -> list[NewCandidate]:
-        """The candidates' rollouts; `emit` gets a "preview" of them (their first seconds, with
-        the fields the cards show) before the rest is simulated."""
-        ids = ["c" + secrets.token_hex(5) for _ in proposals]
+                             last: Omega | None = None, again: list[tuple[Omega, str, dict]] = ()
+                             ) -> list[NewCandidate]:
+        """The candidates' rollouts, then those of `again` (omega, why, the stored candidate
+        shown again: its rollout as it was); `emit` gets a "preview" of them (their first
+        seconds, with the fields the cards show) before the rest is simulated."""
+        ids = ["c" + secrets.token_hex(5) for _ in [*proposals, *again]]
         omegas = [o for o, _ in proposals]
 
         def preview(poses: list[dict]) -> None:
+            old_poses = [json.loads(self.pipeline.rollouts.poses_path(row["rollout"]).read_text())
+                         for _, _, row in again]
+            shown = [*proposals, *((o, why) for o, why, _ in again)]
             emit({"event": "preview", "kind": "round", **head, "seconds": self.settings.seconds,
                   "preview_seconds": min(PREVIEW_SECONDS, self.settings.seconds),
                   "candidates": [{**candidate_fields(cid, i, omega, why, last=last), "poses": p}
                                  for i, (cid, (omega, why), p) in
-                                 enumerate(zip(ids, proposals, poses))]})
+                                 enumerate(zip(ids, shown, [*poses, *old_poses]))]})
             if self.settings.seconds > PREVIEW_SECONDS:
                 emit(_progress("finishing", f"simulating the rest of the {self.settings.seconds:g} s"))
 
         self._wait_note(emit)
         emit(_progress("simulating", f"simulating {len(omegas)} candidates"))
         stored = self.pipeline.simulate(omegas, on_preview=preview if streamed(emit) else None)
-        return [NewCandidate(cid, omega, why, s.hash, s.summary)
-                for cid, (omega, why), s in zip(ids, proposals, stored)]
+        return ([NewCandidate(cid, omega, why, s.hash, s.summary)
+                 for cid, (omega, why), s in zip(ids, proposals, stored)]
+                + [NewCandidate(cid, omega, why, row["rollout"], row["summary"])
+                   for cid, (omega, why, row) in zip(ids[len(proposals):], again)])
 
     def _wait_note(self, emit: Emit) -> None:
         if self.pipeline.busy():
@@ -356,13 +363,31 @@ class Service:
         with self.work.track(session_id, "round", round_ + 1, emit) as emit:
             seen = {c["omega"].gait for r in range(1, round_ + 1)
                     for c in self.store.candidates(session_id, r)}
-            candidates = self._simulate_candidates(self.pipeline.refine(learned, session["n"], seed, seen),
-                                                   emit, head, last=learned.deployed)
+            proposals = self.pipeline.refine(learned, session["n"], seed, seen)
+            again = self._shown_again(session_id, round_, [o for o, _ in proposals])
+            candidates = self._simulate_candidates(proposals, emit, head, last=learned.deployed, again=again)
             try:
                 self.store.add_round(session_id, round_ + 1, "refine", candidates)
             except StoreConflict:
                 raise ApiError(409, "another refine of this session finished first; reload it") from None
         return self.round_json(session_id, round_ + 1)
+
+    def _shown_again(self, session_id: str, round_: int, new: list[Omega]) -> list[tuple[Omega, str, dict]]:
+        """The last round's candidates a refine round shows again beside its new ones, best
+        first (gaitpref.preference.refine, rule 4), so that its one ranking compares every new
+        candidate with them: (omega, why, the stored candidate, whose rollout it keeps)."""
+        from gaitpref.preference.refine import reshown_candidates
+
+        cands = self.store.candidates(session_id, round_)
+        index = {c["id"]: i for i, c in enumerate(cands)}
+        groups = self.store.latest_ranking(session_id, round_)["ranking"]
+        order = [index[cid] for group in groups for cid in group]
+        # a tie shares its place, the next group's counts the tied ones (1, 2, 2, 4)
+        above = [sum(len(g) for g in groups[:k]) for k in range(len(groups))]
+        place = {index[cid]: above[k] + 1 for k, group in enumerate(groups) for cid in group}
+        omegas = [c["omega"] for c in cands]
+        return [(omegas[i], f"shown again from round {round_}, where you ranked it {_ordinal(place[i])}: "
+                            "to compare with the new ones", cands[i]) for i in reshown_candidates(order, omegas, new)]
 
     # behaviours -------------------------------------------------------------------------------
     def save_behaviour(self, name: str, session_id: str) -> dict:
@@ -400,6 +425,10 @@ class Service:
         row = self._owned(behaviour_id, session_id)
         self.store.delete_behaviour(behaviour_id)
         return {"id": behaviour_id, "name": row["name"], "deleted": True}
+
+
+def _ordinal(k: int) -> str:
+    return f"{k}{'th' if 10 <= k % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(k % 10, 'th')}"
 
 
 def _progress(stage: str, text: str) -> dict:

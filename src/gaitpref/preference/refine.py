@@ -16,14 +16,18 @@ believes (`Belief`):
 3. the remaining slots on an ellipse around the learned velocity and pitch with radii
    `radius` x the Laplace sd (clipped to what a person can tell apart and to a sane
    maximum), evenly spaced in angle from a seeded start, reflected back into the task space
-   at its bounds.
+   at its bounds;
+4. beside those new candidates, up to `reshown` of the last round's (best first) are shown
+   again, and the round is ranked as one: each new candidate is then compared with every old
+   one, not only with the last round's best, and the fit reads the round's ranking alone
+   (`reshown_candidates`; the app's Refine and the study's lgpl-refine).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Collection, Mapping
+from typing import Collection, Mapping, Sequence
 
 import numpy as np
 
@@ -89,6 +93,12 @@ class RefineSettings:
     min_pitch_step: float = 0.04  # rad (about 2 degrees)
     max_velocity_step: float = 0.4  # m/s
     max_pitch_step: float = 0.24  # rad
+    # the last round's candidates shown again beside the new ones, best first. Paper's five,
+    # 5 seeds, lgpl-refine 4 + 4 deployed MSE against one-shot LGPL 8's 0.00073 (0.00152 at
+    # noise 0.1): round one's best alone (the old rule, fitted from both rankings) 0.00090
+    # (0.00210), all four 0.00062 (0.00121); 2 + 2 (one-shot 4: 0.00267, 0.0189): 0.00352
+    # (0.0356) -> 0.00349 (0.0204) (docs/results)
+    reshown: int = 4
     unknown_velocity_sd: float = 0.15  # m/s, where the fit reports no sd
     unknown_pitch_sd: float = 0.1  # rad
     decimals: int = 3
@@ -146,6 +156,15 @@ def next_candidates(belief: Belief, n: int, seed: int = 0,
         out.append((omega, f"learned, moved {omega.velocity - centre.velocity:+.2f} m/s, "
                            f"{math.degrees(omega.pitch - centre.pitch):+.0f} degrees"))
     return out
+
+
+def reshown_candidates(last_order: Sequence[int], last_omegas: Sequence[Omega], new: Sequence[Omega],
+                       settings: RefineSettings = RefineSettings()) -> list[int]:
+    """Which of the last round's candidates (`last_omegas`, ranked `last_order`, best first)
+    the next round shows again beside its `new` ones: the first `reshown` of them, skipping
+    any the new ones already hold (the same omega twice would be two copies of one rollout)."""
+    out = [i for i in last_order if not any(last_omegas[i] == o for o in new)]
+    return out[:max(0, settings.reshown)]
 
 
 def _omega(v: float, p: float, gait: str, decimals: int) -> Omega:

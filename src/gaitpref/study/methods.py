@@ -4,7 +4,8 @@
 - lgpl-refine: the same budget in two rounds: n/2 language candidates ranked and learned,
                then n - n/2 new candidates chosen from what was learned
                (`gaitpref.preference.refine`, the app's Refine) ranked together with round
-               one's best, and learned again from both rankings
+               one's candidates shown again (`RefineSettings.reshown`, best first), and
+               learned again from that ranking, as the app's Refine learns from its round's
 - pl:          uniform random candidates, oracle ranking, the same learning
 - l2r:         the language backend's best guess, no ranking
 - lpl:         language candidates ranked by the language backend itself, then the same learning
@@ -147,10 +148,9 @@ def _learned(result) -> tuple[Omega, object]:
 
 def refine_rounds(task: StudyTask, n: int, seed: int, ctx: GroupContext) -> list:
     """lgpl-refine's fits, round by round: n/2 language candidates, then n - n/2 chosen by
-    `next_candidates` from round one's fit, ranked with round one's best."""
-    from gaitpref.preference.learner import learn, learn_sets
-    from gaitpref.preference.ranking import RankedSet
-    from gaitpref.preference.refine import Belief, RefineSettings, next_candidates
+    `next_candidates` from round one's fit, ranked with round one's shown again."""
+    from gaitpref.preference.learner import learn
+    from gaitpref.preference.refine import Belief, RefineSettings, next_candidates, reshown_candidates
 
     language, oracle, spec, cache, learn_config = ctx.language, ctx.oracle, ctx.spec, ctx.cache, ctx.learn_config
     first = max(2, n // 2)
@@ -163,15 +163,13 @@ def refine_rounds(task: StudyTask, n: int, seed: int, ctx: GroupContext) -> list
     second = n - first
     if second < 1:
         return [result]
+    settings = RefineSettings(**ctx.refine)
     proposals = next_candidates(Belief.from_result(result), second,
-                                seed=group_seed(task, n, seed, "refine"),
-                                settings=RefineSettings(**ctx.refine),
+                                seed=group_seed(task, n, seed, "refine"), settings=settings,
                                 seen_gaits={c.gait for c in candidates})
     new = [o for o, _ in proposals]
     new_records = cache.rollout_batch(new, spec)
-    best = ranking.order[0]
-    shown = [records[best]] + new_records
+    # as the app lays a refine round out: the new candidates, then the old ones shown again
+    shown = new_records + [records[i] for i in reshown_candidates(ranking.order, candidates, new, settings)]
     ranking2 = oracle.rank(shown, seed=group_seed(task, n, seed, "refine-oracle"))
-    sets = [RankedSet.whole(ranking),
-            RankedSet((best, *range(first, first + len(new))), ranking2)]
-    return [result, learn_sets(list(records) + new_records, sets, learn_config)]
+    return [result, learn(shown, ranking2, learn_config)]
