@@ -98,6 +98,8 @@ def test_whole_loop(client):
     for shown, old, place in zip(second["candidates"][4:], again, ("1st", "2nd", "2nd", "4th")):
         assert shown["omega"] == old["omega"] and shown["video_url"] == old["video_url"]
         assert shown["rationale"].startswith(f"shown again from round 1, where you ranked it {place}")
+        assert shown["again"] == f"round 1, ranked {place}"
+    assert all(c["again"] is None for c in second["candidates"][:4] + first["candidates"])
     centre = dep
     for c in second["candidates"][:4]:
         o = Omega.from_sequence(c["omega"])

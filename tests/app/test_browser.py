@@ -193,7 +193,10 @@ def test_the_whole_loop(page, server, client):
     lap(f"refined ({len(samples)} samples over the wait, {len(set(frames))} distinct learned frames)")
     # every card says how it differs from the last result
     relations = page.locator("#cards .card .relation").all_inner_texts()
-    assert len(relations) == 4 and all(r.strip() for r in relations), relations
+    assert len(relations) == 8 and all(r.strip() for r in relations), relations
+    # four new candidates, then round one's four shown again, each saying where it was ranked
+    again = page.locator("#cards .card .again").all_inner_texts()
+    assert len(again) == 4 and all(a.startswith("again: round 1, ranked ") for a in again), again
     assert page.locator("#lineage").is_visible() and "round 1" in page.inner_text("#lineage")
     assert page.inner_text("#round-label") == "round 2"
     assert page.evaluate("document.activeElement.classList.contains('card')")

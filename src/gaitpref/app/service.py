@@ -25,7 +25,8 @@ from gaitpref.app.poses import model_geoms
 from gaitpref.files import is_hex
 from gaitpref.app.store import NameTaken, NewCandidate, NewResult, Store, StoreConflict
 from gaitpref.app.views import (behaviour_json, candidate_fields, candidate_json,
-                                is_user_study_set, relative_json, result_fields, result_json)
+                                is_user_study_set, relative_json, result_fields, result_json,
+                                shown_again_rationale)
 from gaitpref.errors import GaitprefError
 from gaitpref.preference.ranking import Ranking
 from gaitpref.task.envelope import ROLLOUT_SECONDS
@@ -386,8 +387,8 @@ class Service:
         above = [sum(len(g) for g in groups[:k]) for k in range(len(groups))]
         place = {index[cid]: above[k] + 1 for k, group in enumerate(groups) for cid in group}
         omegas = [c["omega"] for c in cands]
-        return [(omegas[i], f"shown again from round {round_}, where you ranked it {_ordinal(place[i])}: "
-                            "to compare with the new ones", cands[i]) for i in reshown_candidates(order, omegas, new)]
+        return [(omegas[i], shown_again_rationale(round_, place[i]), cands[i])
+                for i in reshown_candidates(order, omegas, new)]
 
     # behaviours -------------------------------------------------------------------------------
     def save_behaviour(self, name: str, session_id: str) -> dict:
@@ -425,10 +426,6 @@ class Service:
         row = self._owned(behaviour_id, session_id)
         self.store.delete_behaviour(behaviour_id)
         return {"id": behaviour_id, "name": row["name"], "deleted": True}
-
-
-def _ordinal(k: int) -> str:
-    return f"{k}{'th' if 10 <= k % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(k % 10, 'th')}"
 
 
 def _progress(stage: str, text: str) -> dict:

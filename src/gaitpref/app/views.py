@@ -20,11 +20,20 @@ Two pieces of wording live here, so the page only lays them out:
 from __future__ import annotations
 
 import math
+import re
 from typing import Sequence
 
 from gaitpref.task.omega import COMPONENTS, GAITS, LOWER, UPPER, Omega, describe
 
 LABELS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ"
+_SHOWN_AGAIN = re.compile(r"^shown again from round (\d+), where you ranked it (\d+\w\w)")
+
+
+def shown_again_rationale(round_: int, place: int) -> str:
+    """Why a refine round shows one of the last round's candidates again (read back by
+    `candidate_fields` into the card's "again" note)."""
+    suffix = "th" if 10 <= place % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(place % 10, "th")
+    return f"shown again from round {round_}, where you ranked it {place}{suffix}: to compare with the new ones"
 GAIT_ING = {"trot": "trotting", "pace": "pacing", "bound": "bounding"}
 
 # relation thresholds: below these a difference is not worth a word
@@ -176,9 +185,11 @@ def candidate_fields(cid: str, idx: int, omega: Omega, rationale: str, blind: bo
                      last: Omega | None = None) -> dict:
     """A candidate's fields known before its rollout exists; `last`: the result a refine round
     is built around."""
+    again = _SHOWN_AGAIN.match(rationale)
     return {"id": cid, "label": LABELS[idx], "index": idx, "omega": omega.to_list(),
             "omega_words": describe(omega), "rationale": "" if blind else rationale,
-            "relation": None if last is None else relation_words(omega, last)}
+            "relation": None if last is None else relation_words(omega, last),
+            "again": None if again is None or blind else f"round {again[1]}, ranked {again[2]}"}
 
 
 def candidate_json(row: dict, blind: bool = False, last: Omega | None = None) -> dict:

@@ -17,6 +17,7 @@ export function buildCard(c) {
     "aria-roledescription": "rankable candidate", "aria-describedby": "rank-help" });
   const head = el("div", { class: "card-head" }, el("span", { class: "rank" }),
     el("span", { class: "label", text: c.label }), el("span", { class: "gait", text: gaitOf(c.omega) }));
+  if (c.again) head.append(el("span", { class: "again", text: `again: ${c.again}` }));
   li.append(head);
   if (c.relation) {
     const last = c.relation === "your last result";
