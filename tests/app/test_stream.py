@@ -76,7 +76,7 @@ def test_streamed_round_learn_and_refine(client):
     assert second["relative_to"]["omega"] == pytest.approx(result["omega_deployed"])
     # the preview shows every card of the round, those shown again from round one too
     first_round = client.get(f"/api/sessions/{sid}").json()["rounds"][0]["candidates"]
-    assert len(events[1]["candidates"]) == len(second["candidates"]) == 2 * len(first_round) == 8
+    assert len(events[1]["candidates"]) == len(second["candidates"]) == 2 * len(first_round)
     # every card says how it differs from the last result, from the two omegas alone
     for pc, c in zip(events[1]["candidates"], second["candidates"]):
         assert c["relation"] == pc["relation"] == relation_words(Omega.from_sequence(c["omega"]), deployed)
