@@ -34,6 +34,8 @@ def shown_again_rationale(round_: int, place: int) -> str:
     `candidate_fields` into the card's "again" note)."""
     suffix = "th" if 10 <= place % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(place % 10, "th")
     return f"shown again from round {round_}, where you ranked it {place}{suffix}: to compare with the new ones"
+
+
 GAIT_ING = {"trot": "trotting", "pace": "pacing", "bound": "bounding"}
 
 # relation thresholds: below these a difference is not worth a word
