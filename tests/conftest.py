@@ -3,6 +3,9 @@ import os
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# before anything imports numpy: the golden set's fingerprints are of numpy's AVX2 kernels
+# (tests/golden/golden_set.py, NUMPY_KERNELS)
+os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
 
 # Folders whose files share one expensive session fixture (tests/cluster: the two-node Ray
 # cluster) run on one worker together.

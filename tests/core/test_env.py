@@ -4,6 +4,7 @@ import pytest
 
 from gaitpref.policies.controller import GaitController
 from gaitpref.robot import model as robot
+from gaitpref.errors import ConfigError
 from gaitpref.sim.vec_env import OBS_KEYS, EnvConfig, PupperVecEnv, Randomisation
 
 
@@ -96,6 +97,25 @@ def test_mass_and_servo_randomisation_change_the_physics_and_redraw_at_reset():
     after = np.array([m.body_mass.sum() for m in env.models])
     assert after[0] != before[0] and np.array_equal(after[1:], before[1:])
     env.close()
+
+
+def test_a_nominal_share_of_resets_draws_the_robot_as_described():
+    """With nominal_share 0.5, about half the robots get the description's model exactly (its
+    masses, friction, centre of mass, gains and no latency), the rest a redrawn one."""
+    ranges = Randomisation(friction_range=(0.6, 1.4), mass_range=(0.9, 1.2), com_shift=0.02,
+                           kp_range=(0.9, 1.1), kd_range=(0.8, 1.4), max_latency_s=0.004, nominal_share=0.5)
+    env = PupperVecEnv(40, EnvConfig(randomisation=ranges), seed=2)
+    env.reset(seed=2)
+    base = env.model
+    nominal = np.array([np.array_equal(m.body_mass, base.body_mass) and np.array_equal(m.geom_friction, base.geom_friction)
+                        and np.array_equal(m.body_ipos, base.body_ipos) for m in env.models])
+    assert 10 <= nominal.sum() <= 30
+    assert np.all(env.kp[nominal] == robot.KP) and np.all(env.kd[nominal] == robot.KD)
+    assert np.all(env.latency[nominal] == 0) and np.any(env.latency[~nominal] > 0)
+    assert np.all(env.kp[~nominal] != robot.KP)
+    env.close()
+    with pytest.raises(ConfigError, match="nominal_share"):
+        Randomisation(nominal_share=1.5).validate()
 
 
 def test_heavier_softer_robot_stands_lower():

@@ -26,14 +26,22 @@ import argparse
 import contextlib
 import hashlib
 import json
+import os
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
-import torch
+# numpy picks its SIMD kernels from the CPU when it is imported, and its AVX-512 kernels round
+# exp, sin and the like in other last bits than its AVX2 ones (every entry moved on an AVX-512
+# machine, all 17 identical again with these off): the fingerprints are of the AVX2 (x86-64-v3)
+# kernels, which every x86-64 machine of the last decade has. tests/conftest.py sets the same.
+NUMPY_KERNELS = ("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
+os.environ.setdefault(*NUMPY_KERNELS)
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "golden.json"
@@ -354,8 +362,21 @@ def compute(names) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
+class KernelsNotPinned(RuntimeError):
+    """numpy was imported with its AVX-512 kernels on: no fingerprint can match."""
+
+
+def require_pinned_kernels() -> None:
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    if __cpu_features__.get("X86_V4"):
+        raise KernelsNotPinned(f"numpy runs its AVX-512 kernels here; set {NUMPY_KERNELS[0]}=\"{NUMPY_KERNELS[1]}\" "
+                               "before numpy is imported (tests/conftest.py does) to compare fingerprints")
+
+
 def check(names) -> list[str]:
     """Names whose fingerprint differs from golden.json's (or that it lacks)."""
+    require_pinned_kernels()
     want = json.loads(GOLDEN.read_text())
     got = compute(names)
     return [n for n in names if want.get(n) != fingerprint(got[n])]
@@ -368,6 +389,7 @@ def main(argv=None) -> int:
     parser.add_argument("--only", nargs="*", help="these entries")
     parser.add_argument("--dump", type=Path, help="also save the arrays (npz) for diffing")
     args = parser.parse_args(argv)
+    require_pinned_kernels()
     names = args.only or [n for n, (fast, _) in ENTRIES.items() if fast or not args.fast]
     import time
 

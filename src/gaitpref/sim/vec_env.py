@@ -40,7 +40,8 @@ class Randomisation:
     robot's own training ranges; all off by default): floor friction, whole-robot mass, base
     centre-of-mass shift (m, x and y, uniform within +-), servo kp and kd scales, and an action
     latency of up to `max_latency_s` (whole physics steps) during which the previous targets
-    still apply."""
+    still apply. A `nominal_share` of resets draws none of them: the robot as its description
+    gives it, where the harness and the contract measure."""
 
     friction_range: tuple[float, float] = (1.0, 1.0)
     mass_range: tuple[float, float] = (1.0, 1.0)
@@ -48,6 +49,7 @@ class Randomisation:
     kp_range: tuple[float, float] = (1.0, 1.0)
     kd_range: tuple[float, float] = (1.0, 1.0)
     max_latency_s: float = 0.0
+    nominal_share: float = 0.0
 
     @property
     def active(self) -> bool:
@@ -60,12 +62,17 @@ class Randomisation:
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
                 raise ConfigError(f"{where}.{name} must be 0 < low <= high, got {list(getattr(self, name))}")
+        if not 0 <= self.nominal_share <= 1:
+            raise ConfigError(f"{where}.nominal_share must be in [0, 1], got {self.nominal_share}")
         if self.com_shift < 0:
             raise ConfigError(f"{where}.com_shift must be >= 0, got {self.com_shift}")
         if not 0 <= self.max_latency_s <= robot.CONTROL_DT:
             raise ConfigError(f"{where}.max_latency_s must be in [0, {robot.CONTROL_DT}] (one control step), "
                               f"got {self.max_latency_s}")
         return self
+
+
+NOMINAL = Randomisation()
 
 
 @dataclass(frozen=True)
@@ -134,12 +141,15 @@ class PupperVecEnv:
     def _randomise(self, ids: np.ndarray) -> None:
         c = self.config.randomisation
         for i in ids:
-            kp_scale, kd_scale = self.physics.randomise(i, self._rng, c)
+            # the draw only when asked for, so that runs without it keep their random stream
+            ranges = NOMINAL if c.nominal_share > 0 and self._rng.random() < c.nominal_share else c
+            kp_scale, kd_scale = self.physics.randomise(i, self._rng, ranges)
             self.kp[i] = robot.KP * kp_scale
             self.kd[i] = robot.KD * kd_scale
             self.physics.set_gains(i, self.kp[i], self.kd[i])
-            if c.max_latency_s > 0:
-                max_steps = min(int(round(c.max_latency_s / self.physics_dt)), self.substeps)
+            self.latency[i] = 0
+            if ranges.max_latency_s > 0:
+                max_steps = min(int(round(ranges.max_latency_s / self.physics_dt)), self.substeps)
                 self.latency[i] = self._rng.integers(0, max_steps + 1)
 
     def set_omega(self, omega: np.ndarray, env_ids: np.ndarray | None = None) -> None:
