@@ -175,3 +175,40 @@ def test_a_trained_net_exports_within_1e5_of_pytorch(tmp_path):
     result = export_pupper(checkpoint, tmp_path / "out")
     assert set(result.max_diff) == {"trot", "pace", "bound"}
     assert max(result.max_diff.values()) < 5e-6, result.max_diff
+
+
+def test_a_gait_from_another_checkpoint(capsys, net_checkpoint, tmp_path):
+    """`--gait-checkpoint bound=OTHER`: the bound's JSON is the other net (its forward, its
+    history), the trot's and pace's the main one; the README names both sources."""
+    net, path = net_checkpoint
+    torch.manual_seed(5)
+    other = PupperNet(history=3, hidden=(16,))
+    other_path = tmp_path / "other.pt"
+    save_pupper_checkpoint(other_path, other.eval(), META)
+    out = tmp_path / "out"
+    assert main(["export", str(path), "--gait-checkpoint", f"bound={other_path}", "--out", str(out)]) == 0
+    assert capsys.readouterr().out.count("passes the robot loader's checks") == 3
+    for gait, want_net in (("trot", net), ("bound", other)):
+        policy = load_policy(out / f"policy_{gait}.json")
+        x = _inputs(want_net, n=50)
+        one_hot = np.tile(np.eye(3, dtype=np.float32)[GAITS.index(gait)], (len(x), 1))
+        with torch.no_grad():
+            want = want_net(torch.from_numpy(np.concatenate([x, one_hot], axis=1))).numpy()
+        np.testing.assert_allclose(policy.forward(x), want, atol=1e-5)
+    saved = json.loads((out / "policy_bound.json").read_text())
+    assert saved["observation_history"] == 3 and saved["gaitpref"]["checkpoint"] == str(other_path)
+    readme = (out / "README.md").read_text()
+    assert f"--gait-checkpoint bound={other_path}" in readme and str(path) in readme
+
+
+@pytest.mark.parametrize("spec,fragment", [
+    ("bound", "must be GAIT=CHECKPOINT"),
+    ("gallop=x.pt", "unknown gait 'gallop'"),
+    ("bound=missing.pt", "does not exist"),
+])
+def test_a_bad_gait_checkpoint_is_refused_before_any_file(capsys, net_checkpoint, tmp_path, spec, fragment):
+    _, path = net_checkpoint
+    assert main(["export", str(path), "--gait-checkpoint", spec, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -17,6 +17,27 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", default="pupper", choices=["pupper"],
                         help="pupper: one neural_controller JSON per gait, config.yaml, README.md")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
+    parser.add_argument("--gait-checkpoint", action="append", default=[], metavar="GAIT=CHECKPOINT",
+                        help="this gait's policy from another checkpoint (repeatable): the robot runs one "
+                             "gait per file, so each may come from the checkpoint that holds it best")
+
+
+def parse_gait_checkpoints(items: list[str]) -> dict[str, str]:
+    """["pace=runs/a/model_100.pt", ...] -> {"pace": "runs/a/model_100.pt"}, each gait once."""
+    from gaitpref.task.omega import GAITS
+
+    out: dict[str, str] = {}
+    for item in items:
+        gait, sep, path = item.partition("=")
+        gait = gait.strip()
+        if not sep or not path:
+            raise ConfigError(f"--gait-checkpoint must be GAIT=CHECKPOINT, got {item!r}")
+        if gait not in GAITS:
+            raise ConfigError(f"--gait-checkpoint: unknown gait {gait!r}; expected one of {', '.join(GAITS)}")
+        if gait in out:
+            raise ConfigError(f"--gait-checkpoint: {gait} given twice")
+        out[gait] = path
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,8 +50,11 @@ def run(args: argparse.Namespace) -> int:
     from gaitpref.train.export import export
 
     payload = load_pupper_checkpoint(checkpoint)  # its own clear error, before any folder is made
+    gait_checkpoints = parse_gait_checkpoints(args.gait_checkpoint)
+    for path in gait_checkpoints.values():
+        load_pupper_checkpoint(path)
     prepare_output_dir(args.out, "--out")
-    result = export(checkpoint, args.format, args.out, payload=payload)
+    result = export(checkpoint, args.format, args.out, payload=payload, gait_checkpoints=gait_checkpoints)
     for gait, path in result.files.items():
         print(f"wrote {path} ({gait}); passes the robot loader's checks; max abs diff vs PyTorch "
               f"(harness forward) = {result.max_diff[gait]:.2e}")

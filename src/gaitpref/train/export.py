@@ -123,33 +123,48 @@ class ExportResult:
     max_diff: dict[str, float]  # gait -> harness vs PyTorch
 
 
-def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS, payload: dict | None = None) -> ExportResult:
+def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS, payload: dict | None = None,
+                  gait_checkpoints: dict[str, Path | str] | None = None) -> ExportResult:
     """`payload`: the checkpoint already loaded from `checkpoint` (so a caller that checked it
-    first does not read it twice)."""
-    payload = payload if payload is not None else load_pupper_checkpoint(checkpoint)
-    net = net_from_checkpoint(payload)
-    spaces = action_spaces_from_checkpoint(payload)
+    first does not read it twice). `gait_checkpoints`: gaits whose JSON comes from another
+    checkpoint (its own net and action space); the robot runs one gait per file, so each
+    file may hold the checkpoint of its run that holds that gait best."""
+    sources = {gait: checkpoint for gait in gaits}
+    for gait, path in (gait_checkpoints or {}).items():
+        if gait not in gaits:
+            raise ConfigError(f"unknown gait {gait!r} for a gait's checkpoint; expected one of {', '.join(gaits)}")
+        sources[gait] = path
+    loaded = {str(checkpoint): payload if payload is not None else load_pupper_checkpoint(checkpoint)}
+    for path in sources.values():
+        if str(path) not in loaded:
+            loaded[str(path)] = load_pupper_checkpoint(path)  # its own clear error, before any file is written
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {str(out)!r} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
-    files, diffs = {}, {}
+    files, diffs, metas, histories = {}, {}, {}, {}
     for gait in gaits:
-        model = policy_json(net, gait, spaces[gait], payload.get("meta"), str(checkpoint))
+        source = loaded[str(sources[gait])]
+        net = net_from_checkpoint(source)
+        model = policy_json(net, gait, action_spaces_from_checkpoint(source)[gait], source.get("meta"),
+                            str(sources[gait]))
         model = json.loads(json.dumps(model))  # check exactly what is written
         diffs[gait] = max_difference(net, gait, model)
         path = out / commands.policy_file(gait)
         path.write_text(json.dumps(model) + "\n")
         files[gait] = path
+        metas[gait], histories[gait] = source.get("meta") or {}, net.history
     (out / "config.yaml").write_text(config_fragment(gaits))
-    (out / "README.md").write_text(readme(gaits, payload.get("meta") or {}, str(checkpoint), net.history))
+    (out / "README.md").write_text(readme(gaits, metas, {g: str(sources[g]) for g in gaits}, histories,
+                                                 str(checkpoint)))
     return ExportResult(out, files, diffs)
 
 
-def export(checkpoint: Path | str, fmt: str, out: Path | str, payload: dict | None = None) -> ExportResult:
+def export(checkpoint: Path | str, fmt: str, out: Path | str, payload: dict | None = None,
+           gait_checkpoints: dict[str, Path | str] | None = None) -> ExportResult:
     if fmt not in FORMATS:
         raise ConfigError(f"unknown export format {fmt!r}; expected {', '.join(FORMATS)}")
-    return export_pupper(checkpoint, out, payload=payload)
+    return export_pupper(checkpoint, out, payload=payload, gait_checkpoints=gait_checkpoints)
 
 
 # the robot's config.yaml and README -----------------------------------------------------------
@@ -220,22 +235,29 @@ def config_fragment(gaits=GAITS) -> str:
     return "\n".join(lines)
 
 
-def readme(gaits, meta: dict, checkpoint: str, history: int) -> str:
+def readme(gaits, metas: dict[str, dict], checkpoints: dict[str, str], histories: dict[str, int],
+           main_checkpoint: str) -> str:
     names = [commands.controller_name(g) for g in gaits]
     files = [commands.policy_file(g) for g in gaits]
     example = commands.robot_command("0.25,0.15,1,0,0")
+    inputs = ", ".join(sorted({f"{FRAME * h} inputs ({h} frames of 36, newest first)" for h in histories.values()}))
+
+    def trained(g: str) -> str:
+        meta = metas[g]
+        return f"{meta.get('algorithm', '?')}, {meta.get('train_steps', '?')} env steps, {meta.get('train_wall_s', '?')} s"
+
     return "\n".join([
         "# gaitpref gait policies for a Stanford Pupper v3",
         "",
-        f"Exported by `gaitpref export {checkpoint} --format pupper` ({meta.get('algorithm', '?')}, "
-        f"{meta.get('train_steps', '?')} env steps, {meta.get('train_wall_s', '?')} s of training).",
+        f"Exported by `gaitpref export {main_checkpoint} --format pupper`"
+        + "".join(f" --gait-checkpoint {g}={checkpoints[g]}" for g in gaits if checkpoints[g] != main_checkpoint) + ".",
         "",
-        "| gait | file | controller |",
-        "|---|---|---|",
-        *(f"| {g} | `{f}` | `{n}` |" for g, f, n in zip(gaits, files, names)),
+        "| gait | file | controller | checkpoint | trained |",
+        "|---|---|---|---|---|",
+        *(f"| {g} | `{f}` | `{n}` | `{checkpoints[g]}` | {trained(g)} |" for g, f, n in zip(gaits, files, names)),
         "",
-        f"Each file is the RTNeural JSON the robot's `neural_controller` loads unmodified: {FRAME * history} "
-        f"inputs ({history} frames of 36, newest first), dense layers, tanh output, its gait's scalar kp and "
+        f"Each file is the RTNeural JSON the robot's `neural_controller` loads unmodified: {inputs}, "
+        "dense layers, tanh output, its gait's scalar kp and "
         "kd and 12-array action_scale (the action space it was trained in), the default pose and joint "
         "limits. Each passed the loader's checks and matched PyTorch in gaitpref's harness.",
         "",
