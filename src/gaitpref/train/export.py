@@ -249,8 +249,8 @@ def readme(gaits, metas: dict[str, dict], checkpoints: dict[str, str], histories
     return "\n".join([
         "# gaitpref gait policies for a Stanford Pupper v3",
         "",
-        f"Exported by `gaitpref export {main_checkpoint} --format pupper`"
-        + "".join(f" --gait-checkpoint {g}={checkpoints[g]}" for g in gaits if checkpoints[g] != main_checkpoint) + ".",
+        f"Exported by `gaitpref export {main_checkpoint} --format pupper"
+        + "".join(f" --gait-checkpoint {g}={checkpoints[g]}" for g in gaits if checkpoints[g] != main_checkpoint) + "`.",
         "",
         "| gait | file | controller | checkpoint | trained |",
         "|---|---|---|---|---|",
