@@ -51,10 +51,10 @@ def run(args: argparse.Namespace) -> int:
 
     payload = load_pupper_checkpoint(checkpoint)  # its own clear error, before any folder is made
     gait_checkpoints = parse_gait_checkpoints(args.gait_checkpoint)
-    for path in gait_checkpoints.values():
-        load_pupper_checkpoint(path)
+    payloads = {path: load_pupper_checkpoint(path) for path in set(gait_checkpoints.values())}
     prepare_output_dir(args.out, "--out")
-    result = export(checkpoint, args.format, args.out, payload=payload, gait_checkpoints=gait_checkpoints)
+    result = export(checkpoint, args.format, args.out, payload=payload, gait_checkpoints=gait_checkpoints,
+                    payloads=payloads)
     for gait, path in result.files.items():
         print(f"wrote {path} ({gait}); passes the robot loader's checks; max abs diff vs PyTorch "
               f"(harness forward) = {result.max_diff[gait]:.2e}")

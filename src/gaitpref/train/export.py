@@ -124,9 +124,10 @@ class ExportResult:
 
 
 def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS, payload: dict | None = None,
-                  gait_checkpoints: dict[str, Path | str] | None = None) -> ExportResult:
-    """`payload`: the checkpoint already loaded from `checkpoint` (so a caller that checked it
-    first does not read it twice). `gait_checkpoints`: gaits whose JSON comes from another
+                  gait_checkpoints: dict[str, Path | str] | None = None,
+                  payloads: dict[str, dict] | None = None) -> ExportResult:
+    """`payload`: the checkpoint already loaded from `checkpoint`, `payloads` others by their
+    path (so a caller that checked them first does not read them twice). `gait_checkpoints`: gaits whose JSON comes from another
     checkpoint (its own net and action space); the robot runs one gait per file, so each
     file may hold the checkpoint of its run that holds that gait best."""
     sources = {gait: checkpoint for gait in gaits}
@@ -134,18 +135,20 @@ def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS, payl
         if gait not in gaits:
             raise ConfigError(f"unknown gait {gait!r} for a gait's checkpoint; expected one of {', '.join(gaits)}")
         sources[gait] = path
-    loaded = {str(checkpoint): payload if payload is not None else load_pupper_checkpoint(checkpoint)}
+    loaded = dict(payloads or {})
+    if payload is not None:
+        loaded[str(checkpoint)] = payload
     for path in sources.values():
         if str(path) not in loaded:
             loaded[str(path)] = load_pupper_checkpoint(path)  # its own clear error, before any file is written
+    nets = {key: net_from_checkpoint(loaded[key]) for key in {str(path) for path in sources.values()}}
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {str(out)!r} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
     files, diffs, metas, histories = {}, {}, {}, {}
     for gait in gaits:
-        source = loaded[str(sources[gait])]
-        net = net_from_checkpoint(source)
+        source, net = loaded[str(sources[gait])], nets[str(sources[gait])]
         model = policy_json(net, gait, action_spaces_from_checkpoint(source)[gait], source.get("meta"),
                             str(sources[gait]))
         model = json.loads(json.dumps(model))  # check exactly what is written
@@ -161,10 +164,11 @@ def export_pupper(checkpoint: Path | str, out_dir: Path | str, gaits=GAITS, payl
 
 
 def export(checkpoint: Path | str, fmt: str, out: Path | str, payload: dict | None = None,
-           gait_checkpoints: dict[str, Path | str] | None = None) -> ExportResult:
+           gait_checkpoints: dict[str, Path | str] | None = None,
+           payloads: dict[str, dict] | None = None) -> ExportResult:
     if fmt not in FORMATS:
         raise ConfigError(f"unknown export format {fmt!r}; expected {', '.join(FORMATS)}")
-    return export_pupper(checkpoint, out, payload=payload, gait_checkpoints=gait_checkpoints)
+    return export_pupper(checkpoint, out, payload=payload, gait_checkpoints=gait_checkpoints, payloads=payloads)
 
 
 # the robot's config.yaml and README -----------------------------------------------------------
